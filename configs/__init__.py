@@ -1,0 +1,1 @@
+# Configs are data: see longhot_mjx/config.py

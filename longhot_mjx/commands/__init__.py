@@ -1,0 +1,1 @@
+"""Sub-commands of the `longhot` console script (host-only)."""
