@@ -1,0 +1,40 @@
+"""Look-ups into the pooled geodesic fields (jittable)."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+
+def cell_of(xy: jnp.ndarray, origin: jnp.ndarray, cell_size: float, shape: tuple[int, int]) -> jnp.ndarray:
+    """int32 (..., 2) cell (iy, ix) under world points (..., 2), clipped to the grid."""
+    ij = jnp.floor((xy - origin) / cell_size).astype(jnp.int32)
+    ix = jnp.clip(ij[..., 0], 0, shape[1] - 1)
+    iy = jnp.clip(ij[..., 1], 0, shape[0] - 1)
+    return jnp.stack([iy, ix], axis=-1)
+
+
+def field_at(field: jnp.ndarray, origin: jnp.ndarray, cell_size: float, xy: jnp.ndarray) -> jnp.ndarray:
+    """Value of a field (..., H, W) at the cell under one world point (2,), or (H, W) at points (..., 2)."""
+    c = cell_of(xy, origin, cell_size, field.shape[-2:])
+    if field.ndim > 2:
+        return field[..., c[0], c[1]]
+    return field[c[..., 0], c[..., 1]]
+
+
+def field_interp(field: jnp.ndarray, origin: jnp.ndarray, cell_size: float, xy: jnp.ndarray) -> jnp.ndarray:
+    """Bilinear interpolation of a field (..., H, W) between cell centres at one world point (2,)."""
+    h, w = field.shape[-2:]
+    g = (xy - origin) / cell_size - 0.5
+    g0 = jnp.floor(g)
+    t = g - g0
+    ix0 = jnp.clip(g0[0].astype(jnp.int32), 0, w - 1)
+    iy0 = jnp.clip(g0[1].astype(jnp.int32), 0, h - 1)
+    ix1 = jnp.clip(ix0 + 1, 0, w - 1)
+    iy1 = jnp.clip(iy0 + 1, 0, h - 1)
+    f00 = field[..., iy0, ix0]
+    f01 = field[..., iy0, ix1]
+    f10 = field[..., iy1, ix0]
+    f11 = field[..., iy1, ix1]
+    top = f00 * (1 - t[0]) + f01 * t[0]
+    bottom = f10 * (1 - t[0]) + f11 * t[0]
+    return top * (1 - t[1]) + bottom * t[1]

@@ -1,0 +1,90 @@
+"""Long-HOT metrics (SPEC §6): per episode in JAX, aggregated with 95% confidence intervals on the host.
+
+Success: all K targets delivered. Progress: fraction delivered. %Picked: fraction picked at least once.
+SPL = Success * min(G_ref / G_pl, 1); PPL = Progress * min(G_ref / G_pl, 1), G_pl the length moved.
+Energy: sum_k d(target_k, goal) now / at the start (geodesic; a held target is at the agent, a delivered
+one at 0).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import jax.numpy as jnp
+import numpy as np
+
+from longhot_mjx.env.fields import field_at
+from longhot_mjx.env.rules import DELIVERED, HELD, WorldState
+
+METRIC_NAMES = ("success", "progress", "spl", "ppl", "energy", "picked")
+
+
+def goal_distances(
+    world: WorldState, goal_field: jnp.ndarray, origin: jnp.ndarray, cell_size: float
+) -> jnp.ndarray:
+    """float32 (K,) geodesic distance of each target to the goal where it is now."""
+    where = jnp.where((world.target_status == HELD)[:, None], world.pose[None, :2], world.target_pos)
+    d = field_at(goal_field, origin, cell_size, where)
+    return jnp.where(world.target_status == DELIVERED, 0.0, d)
+
+
+def episode_metrics(
+    world: WorldState,
+    g_ref: jnp.ndarray,
+    initial_goal_distance: jnp.ndarray,
+    goal_field: jnp.ndarray,
+    origin: jnp.ndarray,
+    cell_size: float,
+) -> dict[str, jnp.ndarray]:
+    """The metrics of `world` as if the episode ended now; float32 scalars keyed by `METRIC_NAMES`."""
+    delivered = world.target_status == DELIVERED
+    success = jnp.all(delivered).astype(jnp.float32)
+    progress = jnp.mean(delivered.astype(jnp.float32))
+    eff = jnp.where(
+        world.path_length > 0, jnp.minimum(g_ref / jnp.maximum(world.path_length, 1e-6), 1.0), 0.0
+    )
+    energy = jnp.sum(goal_distances(world, goal_field, origin, cell_size)) / jnp.maximum(
+        initial_goal_distance, 1e-6
+    )
+    return {
+        "success": success,
+        "progress": progress,
+        "spl": success * eff,
+        "ppl": progress * eff,
+        "energy": energy.astype(jnp.float32),
+        "picked": jnp.mean(world.picked_ever.astype(jnp.float32)),
+    }
+
+
+def mean_ci95(values: Sequence[float]) -> dict[str, object]:
+    """Mean and a 95% confidence interval of per-episode values in [0, 1] or >= 0 (host).
+
+    Success-like 0/1 values get the Wilson score interval; other values the normal interval of the mean
+    (t quantile 1.96), clipped to the values' range.
+    """
+    x = np.asarray(values, np.float64)
+    n = len(x)
+    if n == 0:
+        raise ValueError("no episodes to aggregate")
+    m = float(x.mean())
+    z = 1.959963984540054
+    if np.all((x == 0) | (x == 1)):
+        denom = 1 + z * z / n
+        centre = (m + z * z / (2 * n)) / denom
+        half = z * math.sqrt(m * (1 - m) / n + z * z / (4 * n * n)) / denom
+        lo, hi = centre - half, centre + half
+    else:
+        sd = float(x.std(ddof=1)) if n > 1 else 0.0
+        half = z * sd / math.sqrt(n)
+        lo, hi = m - half, m + half
+    if x.min() >= 0.0:
+        lo = max(lo, 0.0)
+    if x.max() <= 1.0:
+        hi = min(hi, 1.0)
+    return {"mean": m, "ci95": [float(lo), float(hi)]}
+
+
+def aggregate(records: Sequence[Mapping[str, float]], names: Sequence[str] = METRIC_NAMES) -> dict[str, dict]:
+    """{name: {"mean", "ci95"}} over per-episode records (host)."""
+    return {k: mean_ci95([float(r[k]) for r in records]) for k in names}

@@ -1,0 +1,240 @@
+"""Episode pools: many episodes, with their scene arrays and geodesic fields, stacked for the device.
+
+Building a pool is host-only (NumPy + scikit-fmm); the resulting `EpisodePool` is a pytree of arrays that
+the jitted environment indexes by episode number. Every episode of a pool has the same number of targets K,
+the same number of box slots and the same (padded) field shape, so one compiled step serves them all.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import dataclasses
+from collections.abc import Sequence
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+import scipy.ndimage as ndi
+from flax import struct
+
+from longhot_mjx.errors import EpisodeError
+from longhot_mjx.scenes.floorplan import WALL_HEIGHT
+from longhot_mjx.scenes.objects import CLASS_FURNITURE, CLASS_WALL, TARGET_RGB
+from longhot_mjx.scenes.occupancy import OccupancyGrid
+from longhot_mjx.scenes.splits import load_grid, load_plan
+
+#: Value of a field where no navigable cell is reachable (outside the apartment).
+FAR = 1.0e4
+
+
+@struct.dataclass
+class EpisodePool:
+    """P episodes on the device (leading axis P everywhere).
+
+    Attributes:
+      start_pose: float32 (P, 3) x, y, yaw.
+      goal: float32 (P, 2).
+      targets: float32 (P, K, 2) initial target positions.
+      target_color: int32 (P, K) palette indices (`objects.TARGET_NAMES`).
+      target_rgb: float32 (P, K, 3).
+      container: float32 (P, 2).
+      g_ref: float32 (P,) reference path length (m).
+      box_min: float32 (P, NB, 3) and box_max: float32 (P, NB, 3) axis-aligned obstacle boxes (walls then
+        furniture; padded slots are empty boxes far below the floor).
+      box_class: int32 (P, NB) `CLASS_WALL` / `CLASS_FURNITURE`.
+      box_valid: bool (P, NB).
+      goal_field: float32 (P, H, W) geodesic distance to the goal at every cell (extended into obstacles by
+        the distance to the nearest navigable cell; `FAR` outside).
+      target_fields: float32 (P, K, H, W) geodesic distance to each target's initial position.
+      navigable: bool (P, H, W) the inflated occupancy (True = an agent centre may stand there).
+      occupied: bool (P, H, W) cells whose centre lies inside an obstacle box (for the oracle map).
+      grid_origin: float32 (P, 2) world position of cell (0, 0)'s lower-left corner.
+      cell_size: the grid's cell edge (m), static.
+      episode_ids / scene_ids: host-side tuples of strings (static metadata, not traced).
+    """
+
+    start_pose: jnp.ndarray
+    goal: jnp.ndarray
+    targets: jnp.ndarray
+    target_color: jnp.ndarray
+    target_rgb: jnp.ndarray
+    container: jnp.ndarray
+    g_ref: jnp.ndarray
+    box_min: jnp.ndarray
+    box_max: jnp.ndarray
+    box_class: jnp.ndarray
+    box_valid: jnp.ndarray
+    goal_field: jnp.ndarray
+    target_fields: jnp.ndarray
+    navigable: jnp.ndarray
+    occupied: jnp.ndarray
+    grid_origin: jnp.ndarray
+    cell_size: float = struct.field(pytree_node=False, default=0.1)
+    episode_ids: tuple[str, ...] = struct.field(pytree_node=False, default=())
+    scene_ids: tuple[str, ...] = struct.field(pytree_node=False, default=())
+
+    @property
+    def size(self) -> int:
+        """Number of episodes P."""
+        return int(self.goal.shape[0])
+
+    @property
+    def num_objects(self) -> int:
+        """Targets per episode K."""
+        return int(self.targets.shape[1])
+
+    @property
+    def num_boxes(self) -> int:
+        """Box slots per episode NB."""
+        return int(self.box_min.shape[1])
+
+
+def extend_field(field: np.ndarray, navigable: np.ndarray, cell_size: float) -> np.ndarray:
+    """Fill non-navigable and unreachable cells with (value at the nearest reachable cell + the gap).
+
+    The agent's continuous position can lie over a cell whose centre is not navigable (it stands within
+    half a cell of the inflated boundary); this keeps every lookup finite and continuous there.
+    """
+    reach = np.isfinite(field) & navigable
+    if not reach.any():
+        raise ValueError("field has no reachable cell")
+    gap, (iy, ix) = ndi.distance_transform_edt(~reach, return_indices=True)
+    out = field[iy, ix] + gap * cell_size
+    return np.where(reach, field, out).astype(np.float32)
+
+
+def _episode_arrays(ep: Any, num_boxes: int, cell_size: float) -> dict[str, np.ndarray]:
+    """Host-side arrays of one episode (unpadded grids)."""
+    plan = load_plan(ep.scene_family, int(ep.scene_seed))
+    grid: OccupancyGrid = load_grid(ep.scene_family, int(ep.scene_seed), cell_size)
+    boxes = plan.boxes3d
+    nb = len(boxes)
+    if nb > num_boxes:
+        raise EpisodeError(
+            f"episode {ep.episode_id}: scene {plan.scene_id} has {nb} boxes > {num_boxes} slots"
+        )
+    box_min = np.zeros((num_boxes, 3), np.float32) - 100.0
+    box_max = np.zeros((num_boxes, 3), np.float32) - 100.0
+    box_min[:nb] = boxes[:, :3] - boxes[:, 3:]
+    box_max[:nb] = boxes[:, :3] + boxes[:, 3:]
+    box_class = np.full(num_boxes, CLASS_WALL, np.int32)
+    box_class[len(plan.walls) : nb] = CLASS_FURNITURE
+    box_valid = np.arange(num_boxes) < nb
+    targets = np.asarray(ep.targets, np.float64).reshape(-1, 2)
+    goal_field = extend_field(grid.geodesic_field(np.asarray(ep.goal)), grid.navigable, cell_size)
+    target_fields = np.stack(
+        [extend_field(grid.geodesic_field(t), grid.navigable, cell_size) for t in targets], axis=0
+    )
+    occupied = grid.clearance <= 0.0
+    colors = np.asarray(ep.target_colors, np.int32)
+    return {
+        "start_pose": np.array([*ep.start_position, ep.start_yaw], np.float32),
+        "goal": np.asarray(ep.goal, np.float32),
+        "targets": targets.astype(np.float32),
+        "target_color": colors,
+        "target_rgb": TARGET_RGB[colors],
+        "container": np.asarray(ep.container, np.float32),
+        "g_ref": np.float32(ep.g_ref),
+        "box_min": box_min,
+        "box_max": box_max,
+        "box_class": box_class,
+        "box_valid": box_valid,
+        "goal_field": goal_field,
+        "target_fields": target_fields,
+        "navigable": grid.navigable,
+        "occupied": occupied,
+        "grid_origin": grid.origin.astype(np.float32),
+    }
+
+
+def _pad_grid(a: np.ndarray, shape: tuple[int, int], fill: float | bool) -> np.ndarray:
+    pad = [(0, 0)] * (a.ndim - 2) + [(0, shape[0] - a.shape[-2]), (0, shape[1] - a.shape[-1])]
+    return np.pad(a, pad, constant_values=fill)
+
+
+def build_pool(
+    episodes: Sequence[Any],
+    num_boxes: int | None = None,
+    cell_size: float = 0.1,
+    workers: int = 1,
+) -> EpisodePool:
+    """Stack `episodes` (objects with the fields of `scenes.episodes.Episode`) into an `EpisodePool`.
+
+    Host-only. `num_boxes` defaults to the largest box count among the episodes' scenes (pass the MJCF
+    template's slot count when the pool must match a compiled model). `workers` > 1 computes the geodesic
+    fields in that many processes; the result does not depend on it.
+    """
+    if not episodes:
+        raise EpisodeError("cannot build an episode pool from no episodes")
+    ks = {int(ep.num_objects) for ep in episodes}
+    if len(ks) != 1:
+        raise EpisodeError(f"an episode pool needs one number of targets, got {sorted(ks)}")
+    if num_boxes is None:
+        num_boxes = max(len(load_plan(ep.scene_family, int(ep.scene_seed)).boxes3d) for ep in episodes)
+    if workers > 1:
+        with cf.ProcessPoolExecutor(workers) as ex:
+            parts = list(
+                ex.map(_episode_arrays, episodes, [num_boxes] * len(episodes), [cell_size] * len(episodes))
+            )
+    else:
+        parts = [_episode_arrays(ep, num_boxes, cell_size) for ep in episodes]
+    shape = (max(p["navigable"].shape[0] for p in parts), max(p["navigable"].shape[1] for p in parts))
+    fills = {"goal_field": FAR, "target_fields": FAR, "navigable": False, "occupied": False}
+    stacked = {}
+    for key in parts[0]:
+        items = [_pad_grid(p[key], shape, fills[key]) if key in fills else p[key] for p in parts]
+        stacked[key] = jnp.asarray(np.stack(items, axis=0))
+    return EpisodePool(
+        **stacked,
+        cell_size=float(cell_size),
+        episode_ids=tuple(str(ep.episode_id) for ep in episodes),
+        scene_ids=tuple(str(ep.scene_id) for ep in episodes),
+    )
+
+
+def save_pool(pool: EpisodePool, path: str) -> None:
+    """Write a pool as an uncompressed .npz (arrays only; loading never unpickles)."""
+    import os
+    import tempfile
+
+    arrays = {
+        f.name: np.asarray(getattr(pool, f.name)) for f in dataclasses.fields(pool) if f.name not in _STATIC
+    }
+    arrays["cell_size"] = np.float32(pool.cell_size)
+    arrays["episode_ids"] = np.asarray(pool.episode_ids, dtype=str)
+    arrays["scene_ids"] = np.asarray(pool.scene_ids, dtype=str)
+    d = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=d, suffix=".npz.tmp")
+    os.close(fd)
+    try:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+_STATIC = ("cell_size", "episode_ids", "scene_ids")
+
+
+def load_pool(path: str) -> EpisodePool:
+    """Read a pool written by `save_pool` (allow_pickle=False)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as err:
+        raise EpisodeError(f"{path}: not an episode pool file ({err})") from err
+    missing = [f.name for f in dataclasses.fields(EpisodePool) if f.name not in data]
+    if missing:
+        raise EpisodeError(f"{path}: episode pool lacks {missing}")
+    kw = {k: jnp.asarray(v) for k, v in data.items() if k not in _STATIC}
+    return EpisodePool(
+        **kw,
+        cell_size=float(data["cell_size"]),
+        episode_ids=tuple(str(s) for s in data["episode_ids"]),
+        scene_ids=tuple(str(s) for s in data["scene_ids"]),
+    )
+
+
+__all__ = ["FAR", "WALL_HEIGHT", "EpisodePool", "build_pool", "extend_field", "load_pool", "save_pool"]
