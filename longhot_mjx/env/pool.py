@@ -18,7 +18,6 @@ import scipy.ndimage as ndi
 from flax import struct
 
 from longhot_mjx.errors import EpisodeError
-from longhot_mjx.scenes.floorplan import WALL_HEIGHT
 from longhot_mjx.scenes.objects import CLASS_FURNITURE, CLASS_WALL, TARGET_RGB
 from longhot_mjx.scenes.occupancy import OccupancyGrid
 from longhot_mjx.scenes.splits import load_grid, load_plan
@@ -46,6 +45,8 @@ class EpisodePool:
       goal_field: float32 (P, H, W) geodesic distance to the goal at every cell (extended into obstacles by
         the distance to the nearest navigable cell; `FAR` outside).
       target_fields: float32 (P, K, H, W) geodesic distance to each target's initial position.
+      container_field: float32 (P, H, W) geodesic distance to the container's initial position.
+      reference_order: int32 (P, K) the order in which G_ref visits the targets.
       navigable: bool (P, H, W) the inflated occupancy (True = an agent centre may stand there).
       occupied: bool (P, H, W) cells whose centre lies inside an obstacle box (for the oracle map).
       grid_origin: float32 (P, 2) world position of cell (0, 0)'s lower-left corner.
@@ -66,6 +67,8 @@ class EpisodePool:
     box_valid: jnp.ndarray
     goal_field: jnp.ndarray
     target_fields: jnp.ndarray
+    container_field: jnp.ndarray
+    reference_order: jnp.ndarray
     navigable: jnp.ndarray
     occupied: jnp.ndarray
     grid_origin: jnp.ndarray
@@ -125,6 +128,7 @@ def _episode_arrays(ep: Any, num_boxes: int, cell_size: float) -> dict[str, np.n
     target_fields = np.stack(
         [extend_field(grid.geodesic_field(t), grid.navigable, cell_size) for t in targets], axis=0
     )
+    container_field = extend_field(grid.geodesic_field(np.asarray(ep.container)), grid.navigable, cell_size)
     occupied = grid.clearance <= 0.0
     colors = np.asarray(ep.target_colors, np.int32)
     return {
@@ -141,6 +145,8 @@ def _episode_arrays(ep: Any, num_boxes: int, cell_size: float) -> dict[str, np.n
         "box_valid": box_valid,
         "goal_field": goal_field,
         "target_fields": target_fields,
+        "container_field": container_field,
+        "reference_order": np.asarray(ep.reference_order, np.int32),
         "navigable": grid.navigable,
         "occupied": occupied,
         "grid_origin": grid.origin.astype(np.float32),
@@ -179,7 +185,13 @@ def build_pool(
     else:
         parts = [_episode_arrays(ep, num_boxes, cell_size) for ep in episodes]
     shape = (max(p["navigable"].shape[0] for p in parts), max(p["navigable"].shape[1] for p in parts))
-    fills = {"goal_field": FAR, "target_fields": FAR, "navigable": False, "occupied": False}
+    fills = {
+        "goal_field": FAR,
+        "target_fields": FAR,
+        "container_field": FAR,
+        "navigable": False,
+        "occupied": False,
+    }
     stacked = {}
     for key in parts[0]:
         items = [_pad_grid(p[key], shape, fills[key]) if key in fills else p[key] for p in parts]
@@ -237,4 +249,4 @@ def load_pool(path: str) -> EpisodePool:
     )
 
 
-__all__ = ["FAR", "WALL_HEIGHT", "EpisodePool", "build_pool", "extend_field", "load_pool", "save_pool"]
+__all__ = ["FAR", "EpisodePool", "build_pool", "extend_field", "load_pool", "save_pool"]

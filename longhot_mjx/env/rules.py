@@ -203,7 +203,7 @@ def apply_action(
 
 
 def advance(world: WorldState, events: StepEvents, config: EnvConfig) -> WorldState:
-    """Count the step and decide termination: all delivered, T steps, or (option) a PICKUP with nothing in range."""
+    """Count the step and decide termination: all delivered, T steps, or (option) a PICKUP out of range."""
     step = world.step + 1
     all_delivered = jnp.all(world.target_status == DELIVERED)
     early = config.early_termination & events.nothing_in_range

@@ -45,10 +45,11 @@ class TransportEnv(Env):
     def __init__(
         self,
         pool: EpisodePool,
-        config: EnvConfig = EnvConfig(),
+        config: EnvConfig | None = None,
         renderer: RenderFn | None = None,
         collides: Callable[[EpisodePool, jnp.ndarray, jnp.ndarray], jnp.ndarray] | None = None,
     ):
+        config = EnvConfig(num_objects=pool.num_objects) if config is None else config
         if pool.num_objects != config.num_objects:
             raise LongHotError(
                 f"episode pool has K={pool.num_objects} targets but the env config says num_objects="
