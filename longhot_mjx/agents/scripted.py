@@ -1,0 +1,61 @@
+"""A scripted ground-truth agent: plans on the geodesic fields and follows G_ref's order (jittable).
+
+It is privileged (reads the world state and the pool's fields) and exists to show that the task is
+solvable and the rules work: container first, then the targets in G_ref's order, then the goal.
+Navigation is greedy on the geodesic field of the current sub-goal: of the 12 headings reachable by
+30-degree turns, it takes the one whose next forward position is lowest on the field and free of
+obstacles, turning towards it the short way round, and walks when it faces it. It acts (PICKUP / DROP)
+once it stands within `ACT_DISTANCE` of the object, close enough that nothing else is nearer.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from longhot_mjx.env.collision import analytic_collides
+from longhot_mjx.env.config import DROP, FORWARD, PICKUP, TURN_LEFT, TURN_RIGHT, EnvConfig
+from longhot_mjx.env.fields import field_interp
+from longhot_mjx.env.pool import EpisodePool
+from longhot_mjx.env.rules import HELD, IN_SCENE, WorldState
+
+#: Distance (m) at which the agent picks an object up; the goal is dropped at within `DROP_DISTANCE`.
+ACT_DISTANCE = 0.45
+DROP_DISTANCE = 1.0
+
+
+def scripted_action(pool: EpisodePool, world: WorldState, config: EnvConfig) -> jnp.ndarray:
+    """int32 (): the scripted agent's next action in `world`."""
+    ep = world.episode
+    xy, yaw = world.pose[:2], world.pose[2]
+    k = world.target_status.shape[0]
+    order = pool.reference_order[ep]
+    in_scene = world.target_status[order] == IN_SCENE
+    any_left = jnp.any(in_scene)
+    next_t = order[jnp.argmax(in_scene)]
+    want_container = ~world.container_held
+    # Sub-goal: 0 container, 1 next target, 2 goal.
+    phase = jnp.where(want_container, 0, jnp.where(any_left, 1, 2))
+    fields = jnp.stack([pool.container_field[ep], pool.target_fields[ep][next_t], pool.goal_field[ep]])
+    field = fields[phase]
+    spot = jnp.stack([world.container_pos, world.target_pos[next_t], pool.goal[ep]])[phase]
+    dist = jnp.linalg.norm(spot - xy)
+    carrying = jnp.any(world.target_status == HELD)
+    act_here = jnp.where(phase == 2, dist <= DROP_DISTANCE, dist <= ACT_DISTANCE)
+    act = jnp.where(phase == 2, jnp.where(carrying, DROP, FORWARD), PICKUP)
+
+    # Greedy heading on the field among the 12 turn-reachable headings.
+    n = int(round(360.0 / config.turn_degrees))
+    turns = jnp.arange(n) - n // 2 + 1  # e.g. -5..6 turn steps
+    headings = yaw + turns * jnp.deg2rad(config.turn_degrees)
+    nxt = xy[None, :] + config.forward_step * jnp.stack([jnp.cos(headings), jnp.sin(headings)], axis=-1)
+    blocked = jnp.stack(
+        [analytic_collides(p, pool.box_min[ep], pool.box_max[ep], pool.box_valid[ep]) for p in nxt]
+    )
+    values = jnp.stack([field_interp(field, pool.grid_origin[ep], pool.cell_size, p) for p in nxt])
+    values = jnp.where(blocked, jnp.inf, values)
+    # Prefer small turns on near-ties so the agent does not dither.
+    values = values + 1e-3 * jnp.abs(turns)
+    best = turns[jnp.argmin(values)]
+    move = jnp.where(best == 0, FORWARD, jnp.where(best > 0, TURN_LEFT, TURN_RIGHT))
+    del k
+    return jnp.where(act_here, act, move).astype(jnp.int32)

@@ -1,0 +1,54 @@
+"""Hand-made episodes on the tiny two-room flat, for the environment tests."""
+
+from __future__ import annotations
+
+import types
+
+import jax.numpy as jnp
+
+from longhot_mjx.env.config import EnvConfig
+from longhot_mjx.env.pool import build_pool
+from longhot_mjx.env.transport import TransportEnv
+
+# The tiny flat: 8 m x 6 m, a partition at x = 4 with a door for y in [2.5, 3.7], a table at
+# [5.5, 6.7] x [4.2, 5.2].
+
+
+def tiny_episode(**over):
+    """An episode on the tiny flat (override any field)."""
+    ep = dict(
+        episode_id="tiny-test-0",
+        scene_id="tiny-00000",
+        scene_family="tiny",
+        scene_seed=0,
+        num_objects=3,
+        start_position=[1.0, 1.0],
+        start_yaw=0.0,
+        goal=[6.5, 1.5],
+        targets=[[2.0, 1.0], [2.0, 2.0], [1.0, 5.0]],
+        target_colors=[0, 1, 2],
+        container=[3.0, 5.0],
+        g_ref=20.0,
+        reference_order=[0, 1, 2],
+    )
+    ep.update(over)
+    ep["num_objects"] = len(ep["targets"])
+    return types.SimpleNamespace(**ep)
+
+
+def tiny_env(render: bool = False, **config) -> TransportEnv:
+    """A TransportEnv over one tiny episode (episode fields via `episode=dict(...)`)."""
+    ep = tiny_episode(**config.pop("episode", {}))
+    pool = build_pool([ep])
+    cfg = EnvConfig(num_objects=ep.num_objects, render=render, **config)
+    return TransportEnv(pool, cfg)
+
+
+def run_actions(env: TransportEnv, actions, state=None):
+    """Step `actions` one by one (eager); return the list of states after each."""
+    state = env.reset_to(0) if state is None else state
+    out = []
+    for a in actions:
+        state = env.step(state, jnp.int32(a))
+        out.append(state)
+    return out
