@@ -144,8 +144,11 @@ class OccupancyGrid:
             raise ValueError(f"geodesic source {tuple(np.round(src, 3))} is not on a navigable cell")
         h, w = self.shape
         # A small disc around the source as the zero level set: the FMM measures distance to the disc,
-        # and the disc's radius is added back (exact in free space, second order elsewhere).
-        r0 = self.cell_size
+        # and the disc's radius is added back (exact in free space, second order elsewhere). A radius of
+        # two cells: with one, a source on a cell centre puts its four neighbours exactly on the level set
+        # and the FMM starts about 0.07 m long. Inside the disc Euclid is exact: two points closer than the
+        # agent radius that both clear every box by more than it are joined by a segment that misses them.
+        r0 = min(2 * self.cell_size, AGENT_RADIUS)
         ys = self.origin[1] + (np.arange(h) + 0.5) * self.cell_size
         xs = self.origin[0] + (np.arange(w) + 0.5) * self.cell_size
         euclid = np.hypot(xs[None, :] - src[0], ys[:, None] - src[1])
@@ -192,6 +195,8 @@ class OccupancyGrid:
             shape=(len(cells), len(cells)),
         ).tocsr()
         src = self.to_cell(np.asarray(source_xy, np.float64))
+        if idx[src[0], src[1]] < 0:
+            raise ValueError(f"dijkstra source {tuple(np.round(source_xy, 3))} is not on a navigable cell")
         d = dijkstra(graph, directed=False, indices=int(idx[src[0], src[1]]))
         out = np.full((h, w), UNREACHABLE, np.float64)
         out[cells[:, 0], cells[:, 1]] = d
