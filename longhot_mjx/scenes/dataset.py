@@ -1,0 +1,257 @@
+"""Long-HOT episode dataset files, habitat style: ``{out}/{split}/{split}.json.gz`` (host-only).
+
+A file is gzip-compressed JSON (UTF-8, no gzip time stamp or name, so the bytes are a pure function of
+the episodes) holding one object::
+
+    {"format": "longhot-episodes", "format_version": 1, "generator_version": "1",
+     "scene_generator_version": "1", "split": "test", "level": "default", "num_objects": 4,
+     "seed": 0, "count": N, "episodes": [Episode.to_dict(), ...]}
+
+Loading parses JSON only (never code), rejects NaN/Infinity, checks every field's type and shape, and by
+default re-validates every episode against its scene (`episodes.validate_episode`), grouped by scene and
+optionally in several processes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import gzip
+import json
+import os
+import tempfile
+import zlib
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+from longhot_mjx.errors import EpisodeError
+from longhot_mjx.scenes.episodes import (
+    EPISODE_GENERATOR_VERSION,
+    Episode,
+    run_chunks,
+    scene_cache,
+    scene_chunks,
+    validate_episode,
+)
+from longhot_mjx.scenes.floorplan import GENERATOR_VERSION
+
+FORMAT = "longhot-episodes"
+FORMAT_VERSION = 1
+_HEADER_TYPES: dict[str, type] = {
+    "format": str,
+    "format_version": int,
+    "generator_version": str,
+    "scene_generator_version": str,
+    "split": str,
+    "level": str,
+    "num_objects": int,
+    "seed": int,
+    "count": int,
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class DatasetMeta:
+    """The header of a dataset file.
+
+    Attributes:
+      split, level, num_objects, seed: the arguments the episodes were sampled with.
+      count: number of episodes.
+      generator_version: `EPISODE_GENERATOR_VERSION` of the episodes.
+      scene_generator_version: `floorplan.GENERATOR_VERSION` of their scenes.
+      format_version: `FORMAT_VERSION` of the file layout.
+    """
+
+    split: str
+    level: str
+    num_objects: int
+    seed: int
+    count: int
+    generator_version: str = EPISODE_GENERATOR_VERSION
+    scene_generator_version: str = GENERATOR_VERSION
+    format_version: int = FORMAT_VERSION
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"format": FORMAT, **dataclasses.asdict(self)}
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeDataset:
+    """A loaded file: its header and its episodes (iterable and indexable like a list of episodes)."""
+
+    meta: DatasetMeta
+    episodes: tuple[Episode, ...]
+
+    def __len__(self) -> int:
+        return len(self.episodes)
+
+    def __getitem__(self, i: int) -> Episode:
+        return self.episodes[i]
+
+    def __iter__(self) -> Iterator[Episode]:
+        return iter(self.episodes)
+
+
+def dataset_path(out: str | os.PathLike, split: str) -> Path:
+    """``{out}/{split}/{split}.json.gz``."""
+    return Path(out) / split / f"{split}.json.gz"
+
+
+def meta_for(episodes: Sequence[Episode], split: str, level: str, num_objects: int, seed: int) -> DatasetMeta:
+    """The header of `episodes` sampled with these arguments."""
+    return DatasetMeta(
+        split=split, level=level, num_objects=int(num_objects), seed=int(seed), count=len(episodes)
+    )
+
+
+def encode_dataset(episodes: Sequence[Episode], meta: DatasetMeta) -> bytes:
+    """The file's bytes (gzip level 6, mtime 0, no file name)."""
+    _check_consistent(episodes, meta)
+    doc = {**meta.to_dict(), "episodes": [ep.to_dict() for ep in episodes]}
+    text = json.dumps(doc, separators=(",", ":"), allow_nan=False)
+    return gzip.compress(text.encode("utf-8"), compresslevel=6, mtime=0)
+
+
+def save_dataset(path: str | os.PathLike, episodes: Sequence[Episode], meta: DatasetMeta) -> Path:
+    """Write `episodes` under `meta` to `path` atomically (temp file in the same folder, then rename).
+
+    Raises:
+      EpisodeError: if an episode disagrees with the header (split, level, K, count, version, ids).
+    """
+    path = Path(path)
+    data = encode_dataset(episodes, meta)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def _check_consistent(episodes: Sequence[Episode], meta: DatasetMeta, where: str = "dataset") -> None:
+    if meta.count != len(episodes):
+        raise EpisodeError(f"{where}: header count {meta.count} but {len(episodes)} episodes")
+    seen: set[str] = set()
+    for i, ep in enumerate(episodes):
+        for field, want in (
+            ("split", meta.split),
+            ("level", meta.level),
+            ("num_objects", meta.num_objects),
+            ("generator_version", meta.generator_version),
+        ):
+            if getattr(ep, field) != want:
+                raise EpisodeError(
+                    f"{where}: episode index {i} ({ep.episode_id}): field {field!r} is "
+                    f"{getattr(ep, field)!r}, the header says {want!r}"
+                )
+        if ep.episode_id in seen:
+            raise EpisodeError(
+                f"{where}: episode index {i}: field 'episode_id' {ep.episode_id!r} is repeated"
+            )
+        seen.add(ep.episode_id)
+
+
+def _reject_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not allowed")
+
+
+def _parse(path: Path) -> dict[str, Any]:
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise EpisodeError(f"{path}: cannot read ({err.strerror})") from None
+    try:
+        text = gzip.decompress(raw)
+    except (OSError, EOFError, zlib.error) as err:
+        raise EpisodeError(f"{path}: not a complete gzip file ({err})") from None
+    try:
+        doc = json.loads(text.decode("utf-8"), parse_constant=_reject_constant)
+    except (UnicodeDecodeError, ValueError) as err:
+        raise EpisodeError(f"{path}: not valid JSON ({err})") from None
+    if not isinstance(doc, dict):
+        raise EpisodeError(f"{path}: the top level must be a JSON object, got {type(doc).__name__}")
+    return doc
+
+
+def _header(path: Path, doc: dict[str, Any]) -> DatasetMeta:
+    expected = set(_HEADER_TYPES) | {"episodes"}
+    for key in _HEADER_TYPES:
+        if key not in doc:
+            raise EpisodeError(f"{path}: header field {key!r} is missing")
+        v, t = doc[key], _HEADER_TYPES[key]
+        if isinstance(v, bool) or not isinstance(v, t):
+            raise EpisodeError(f"{path}: header field {key!r} must be {t.__name__}, got {v!r}")
+    extra = sorted(set(doc) - expected)
+    if extra:
+        raise EpisodeError(f"{path}: header field {extra[0]!r} is not a dataset field")
+    if doc["format"] != FORMAT:
+        raise EpisodeError(f"{path}: header field 'format' is {doc['format']!r}, not {FORMAT!r}")
+    if doc["format_version"] != FORMAT_VERSION:
+        raise EpisodeError(
+            f"{path}: header field 'format_version' {doc['format_version']} is not {FORMAT_VERSION}"
+        )
+    if doc["generator_version"] != EPISODE_GENERATOR_VERSION:
+        raise EpisodeError(
+            f"{path}: header field 'generator_version' {doc['generator_version']!r} is not this code's "
+            f"{EPISODE_GENERATOR_VERSION!r}"
+        )
+    if doc["scene_generator_version"] != GENERATOR_VERSION:
+        raise EpisodeError(
+            f"{path}: header field 'scene_generator_version' {doc['scene_generator_version']!r} is not this "
+            f"code's {GENERATOR_VERSION!r}"
+        )
+    if "episodes" not in doc or not isinstance(doc["episodes"], list):
+        raise EpisodeError(f"{path}: field 'episodes' must be a list")
+    return DatasetMeta(**{k: doc[k] for k in _HEADER_TYPES if k != "format"})
+
+
+def _validate_chunk(episodes: list[tuple[int, Episode]]) -> list[int]:
+    """Validate ``(index, episode)`` pairs in their scenes; returns the indices."""
+    for i, ep in episodes:
+        try:
+            validate_episode(ep, scene_cache(ep.scene_family, ep.scene_seed))
+        except EpisodeError as err:
+            raise EpisodeError(f"episode index {i}: {err}") from None
+    return [i for i, _ in episodes]
+
+
+def load_dataset(
+    path: str | os.PathLike,
+    validate: bool = True,
+    workers: int = 1,
+    progress: Callable[[int], None] | None = None,
+) -> EpisodeDataset:
+    """Read a dataset file; with `validate`, re-check every constraint of every episode in its scene.
+
+    Args:
+      path: the ``.json.gz`` file.
+      validate: re-validate against the scenes (`validate_episode`); the format is always checked.
+      workers: processes for the validation (the result does not depend on it).
+      progress: called with n as batches of n episodes are validated.
+    Raises:
+      EpisodeError: naming the file, the episode index and id, and the field at fault.
+    """
+    path = Path(path)
+    doc = _parse(path)
+    meta = _header(path, doc)
+    episodes = []
+    for i, d in enumerate(doc["episodes"]):
+        try:
+            episodes.append(Episode.from_dict(d))
+        except EpisodeError as err:
+            raise EpisodeError(f"{path}: episode index {i}: {err}") from None
+    _check_consistent(episodes, meta, str(path))
+    if validate:
+        chunks = scene_chunks([(ep.scene_family, ep.scene_seed) for ep in episodes], workers)
+        tasks = [[(i, episodes[i]) for i in c] for c in chunks]
+        try:
+            run_chunks(_validate_chunk, tasks, [len(c) for c in chunks], workers, progress)
+        except EpisodeError as err:
+            raise EpisodeError(f"{path}: {err}") from None
+    return EpisodeDataset(meta=meta, episodes=tuple(episodes))

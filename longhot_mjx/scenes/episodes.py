@@ -1,0 +1,836 @@
+"""Long-HOT episodes: constrained sampling (SPEC §2), the reference path G_ref (SPEC §6), validation.
+
+Host-only (NumPy / scikit-fmm); nothing here runs under `jit`.
+
+An episode is sampled in a scene of its split as the paper does: first the goal, then the K targets
+(each within goal-range of the goal, at least obj-dist-min from every other target and at most
+obj-dist-max from at least one other target), then the container and the agent's start within goal-range
+of the goal. Every position is the centre of a navigable cell and every distance is geodesic, read from
+fast-marching fields (`OccupancyGrid.geodesic_field`, narrow-banded to the distance a check needs).
+Objects are also kept apart in the plane: targets at least `TARGET_SEPARATION` from the goal and each
+other, the container at least `OBJECT_CLEARANCE` from the goal and the targets, and the start at least
+`OBJECT_CLEARANCE` from every object, so no two cylinders overlap and the agent never starts inside one.
+
+Sampling keeps `SAMPLING_MARGIN` inside every geodesic bound, so that an episode still passes its checks
+when a distance is read from the other end's field (fast marching is not exactly symmetric) or on a machine
+whose floating point differs in the last bits; `validate_episode` checks the exact bounds.
+
+Distance conventions (the same in sampling, G_ref and validation): a distance to the goal is read from the
+goal's field; start-container and container-target distances from the container's field; the distance of
+targets i < j from target i's field.
+
+Determinism: episode ``i`` of ``(split, level, K, seed)`` draws from its own PCG64 stream seeded with
+``(EPISODE_GENERATOR_VERSION, split, level, K, seed, i)``: it is the same whichever process makes it and
+can be regenerated alone (`sample_episode`). Positions are rounded to a millimetre and yaws to a micro-radian.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import functools
+import hashlib
+import math
+import multiprocessing
+import re
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from longhot_mjx.errors import ConfigError, EpisodeError
+from longhot_mjx.scenes.levels import TaskLevel, get_level
+from longhot_mjx.scenes.objects import K_MAX, OBJECT_RADIUS, TARGET_NAMES
+from longhot_mjx.scenes.occupancy import OccupancyGrid
+from longhot_mjx.scenes.splits import SPLITS, load_grid, parse_scene_id, scene_id, scene_seeds
+
+EPISODE_GENERATOR_VERSION = "1"
+K_MIN = 1
+#: Least planar distance (m) of the container from the goal and every target, and of the start from
+#: every object (goal, targets, container).
+OBJECT_CLEARANCE = 1.0
+#: Least planar distance (m) between two targets and between a target and the goal (cylinders never touch).
+TARGET_SEPARATION = 2 * OBJECT_RADIUS + 0.1
+#: Sampling stays this far (m) inside every geodesic bound; validation checks the bounds themselves.
+SAMPLING_MARGIN = 0.05
+#: Goal draws per scene draw, and scene draws per episode, before giving up.
+MAX_PLACEMENT_TRIES = 20
+MAX_SCENE_DRAWS = 8
+#: Allowed difference (m) between a stored G_ref and its recomputation (also for near-ties in its order).
+G_REF_TOLERANCE = 0.02
+#: Decimals of stored positions (a millimetre) and yaws (a micro-radian).
+POSITION_DECIMALS = 3
+YAW_DECIMALS = 6
+#: Extra band (m) over a triangle-inequality bound when a field is narrowed to it.
+BAND_SLACK = 0.5
+#: Cells of margin around a narrow-band field's window.
+WINDOW_MARGIN = 3
+#: Cache size (fields) of one scene's `GeodesicCache`.
+FIELDS_PER_SCENE = 48
+
+_TWO_PI = 2 * math.pi
+_ID_RE = re.compile(r"^(?P<split>[a-z]+)-(?P<level>[a-z]+)-k(?P<k>\d+)-s(?P<seed>\d+)-(?P<index>\d{6,})$")
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The episode record
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Episode:
+    """One Long-HOT episode. Lengths in metres, angles in radians, positions planar ``(x, y)``.
+
+    Attributes:
+      episode_id: ``"{split}-{level}-k{K}-s{seed}-{index:06d}"``.
+      scene_id: ``"{family}-{seed:05d}"`` of the scene it is set in.
+      scene_family, scene_seed: the scene's generator family and seed.
+      split: ``train``, ``val``, ``test`` or ``large``.
+      level: task level name (`levels.get_level`).
+      num_objects: K, the number of targets (1..`K_MAX`).
+      start_position: float64 ``(2,)`` agent start.
+      start_yaw: agent heading in ``[0, 2π)``, counter-clockwise from +x.
+      goal: float64 ``(2,)`` goal (green cylinder).
+      targets: float64 ``(K, 2)`` target cylinders.
+      target_colors: K distinct indices into `objects.TARGET_PALETTE`.
+      container: float64 ``(2,)`` container (yellow cylinder).
+      g_ref: reference path length G_ref (SPEC §6).
+      reference_order: the targets' indices in G_ref's visiting order.
+      generator_version: `EPISODE_GENERATOR_VERSION` of the code that made it.
+    """
+
+    episode_id: str
+    scene_id: str
+    scene_family: str
+    scene_seed: int
+    split: str
+    level: str
+    num_objects: int
+    start_position: np.ndarray
+    start_yaw: float
+    goal: np.ndarray
+    targets: np.ndarray
+    target_colors: tuple[int, ...]
+    container: np.ndarray
+    g_ref: float
+    reference_order: tuple[int, ...]
+    generator_version: str = EPISODE_GENERATOR_VERSION
+
+    def __post_init__(self) -> None:
+        for name in ("start_position", "goal", "targets", "container"):
+            a = np.array(getattr(self, name), dtype=np.float64)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+        object.__setattr__(self, "target_colors", tuple(int(c) for c in self.target_colors))
+        object.__setattr__(self, "reference_order", tuple(int(c) for c in self.reference_order))
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Episode) and self.to_dict() == other.to_dict()
+
+    def __hash__(self) -> int:
+        return hash(self.episode_id)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary (positions rounded to a millimetre)."""
+        return {
+            "episode_id": self.episode_id,
+            "scene_id": self.scene_id,
+            "scene_family": self.scene_family,
+            "scene_seed": int(self.scene_seed),
+            "split": self.split,
+            "level": self.level,
+            "num_objects": int(self.num_objects),
+            "start_position": _round_list(self.start_position),
+            "start_yaw": round(float(self.start_yaw), YAW_DECIMALS),
+            "goal": _round_list(self.goal),
+            "targets": _round_list(self.targets),
+            "target_colors": list(self.target_colors),
+            "container": _round_list(self.container),
+            "g_ref": round(float(self.g_ref), POSITION_DECIMALS),
+            "reference_order": list(self.reference_order),
+            "generator_version": self.generator_version,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Episode:
+        """Strict inverse of `to_dict`: exact keys, JSON types, shapes and finite numbers.
+
+        Raises:
+          EpisodeError: naming the episode id (when readable) and the field.
+        """
+        if not isinstance(d, Mapping):
+            raise EpisodeError(f"episode must be a JSON object, got {type(d).__name__}")
+        eid = d.get("episode_id") if isinstance(d.get("episode_id"), str) else "<no id>"
+        missing = [f for f in _FIELDS if f not in d]
+        if missing:
+            raise EpisodeError(f"episode {eid}: field {missing[0]!r} is missing")
+        extra = sorted(k for k in d if k not in _FIELDS)
+        if extra:
+            raise EpisodeError(f"episode {eid}: field {extra[0]!r} is not an episode field")
+        fields: dict[str, Any] = {}
+        for name in ("episode_id", "scene_id", "scene_family", "split", "level", "generator_version"):
+            fields[name] = _as_str(d[name], eid, name)
+        fields["scene_seed"] = _as_int(d["scene_seed"], eid, "scene_seed")
+        k = fields["num_objects"] = _as_int(d["num_objects"], eid, "num_objects")
+        if not K_MIN <= k <= K_MAX:
+            raise EpisodeError(f"episode {eid}: field 'num_objects' must be in {K_MIN}..{K_MAX}, got {k}")
+        fields["start_yaw"] = _as_float(d["start_yaw"], eid, "start_yaw")
+        fields["g_ref"] = _as_float(d["g_ref"], eid, "g_ref")
+        for name in ("start_position", "goal", "container"):
+            fields[name] = _as_points(d[name], eid, name, None)
+        fields["targets"] = _as_points(d["targets"], eid, "targets", k)
+        for name in ("target_colors", "reference_order"):
+            v = d[name]
+            if not isinstance(v, list) or len(v) != k:
+                raise EpisodeError(f"episode {eid}: field {name!r} must be a list of {k} integers, got {v!r}")
+            fields[name] = tuple(_as_int(x, eid, name) for x in v)
+        return cls(**fields)
+
+
+_FIELDS = tuple(f.name for f in dataclasses.fields(Episode))
+
+
+def _round_list(a: np.ndarray) -> list:
+    return np.round(np.asarray(a, np.float64), POSITION_DECIMALS).tolist()
+
+
+def _as_str(v: Any, eid: str, name: str) -> str:
+    if not isinstance(v, str):
+        raise EpisodeError(f"episode {eid}: field {name!r} must be a string, got {v!r}")
+    return v
+
+
+def _as_int(v: Any, eid: str, name: str) -> int:
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise EpisodeError(f"episode {eid}: field {name!r} must hold integers, got {v!r}")
+    return v
+
+
+def _as_float(v: Any, eid: str, name: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise EpisodeError(f"episode {eid}: field {name!r} must hold finite numbers, got {v!r}")
+    return float(v)
+
+
+def _as_points(v: Any, eid: str, name: str, k: int | None) -> np.ndarray:
+    """A point ``[x, y]`` (k None) or a list of k points."""
+    rows = [v] if k is None else v
+    if not isinstance(rows, list) or (k is not None and len(rows) != k):
+        raise EpisodeError(f"episode {eid}: field {name!r} must be a list of {k} points [x, y], got {v!r}")
+    for row in rows:
+        if not isinstance(row, list) or len(row) != 2:
+            what = "a point [x, y]" if k is None else f"a list of {k} points [x, y]"
+            raise EpisodeError(f"episode {eid}: field {name!r} must be {what}, got {v!r}")
+        for x in row:
+            _as_float(x, eid, name)
+    return np.asarray(v, np.float64)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Geodesic fields of one scene
+
+
+def windowed_field(grid: OccupancyGrid, cell: np.ndarray, band: float | None) -> np.ndarray:
+    """`OccupancyGrid.geodesic_field` from the centre of `cell`, narrowed to `band` metres.
+
+    A path no longer than `band` stays within `band` of its source, so the fast march runs on the square
+    window of half-side ``band + WINDOW_MARGIN`` around the source only (much faster than the whole grid
+    for a narrow band). Values agree with the whole-grid field to the marching scheme's accuracy (cm).
+
+    Returns:
+      float32 ``(H, W)``, inf beyond `band`, off the window, or not navigable.
+    """
+    cy, cx = int(cell[0]), int(cell[1])
+    if band is None:
+        return grid.geodesic_field(grid.to_world(np.array([cy, cx])))
+    r = int(math.ceil(band / grid.cell_size)) + WINDOW_MARGIN
+    h, w = grid.shape
+    y0, y1, x0, x1 = max(cy - r, 0), min(cy + r + 1, h), max(cx - r, 0), min(cx + r + 1, w)
+    if (y0, x0, y1, x1) == (0, 0, h, w):
+        return grid.geodesic_field(grid.to_world(np.array([cy, cx])), max_distance=band)
+    sub = OccupancyGrid(
+        navigable=grid.navigable[y0:y1, x0:x1],
+        origin=grid.origin + np.array([x0, y0]) * grid.cell_size,
+        cell_size=grid.cell_size,
+        clearance=grid.clearance[y0:y1, x0:x1],
+        labels=grid.labels[y0:y1, x0:x1],
+    )
+    out = np.full((h, w), np.inf, np.float32)
+    out[y0:y1, x0:x1] = sub.geodesic_field(grid.to_world(np.array([cy, cx])), max_distance=band)
+    return out
+
+
+class GeodesicCache:
+    """Geodesic fields of one grid, cached by (source cell, band); an LRU of at most `max_fields` fields.
+
+    Sources are snapped to cell centres, so two points in one cell share a field. The band (`max_distance`
+    of `OccupancyGrid.geodesic_field`) is part of the key: a narrow field is never served for a wider band.
+
+    Attributes:
+      grid: the scene's `OccupancyGrid`.
+      cells: int64 ``(M, 2)`` navigable cells ``(iy, ix)``; centres: float64 ``(M, 2)`` their world centres.
+    """
+
+    def __init__(self, grid: OccupancyGrid, max_fields: int = FIELDS_PER_SCENE):
+        self.grid = grid
+        self.cells = grid.navigable_cells()
+        self.centres = np.round(grid.to_world(self.cells), POSITION_DECIMALS)
+        self.flat_cells = self.cells[:, 0] * grid.shape[1] + self.cells[:, 1]
+        self._fields: collections.OrderedDict[tuple[int, int, float | None], np.ndarray] = (
+            collections.OrderedDict()
+        )
+        self.max_fields = max_fields
+        self.computed = 0
+
+    def field(self, xy: np.ndarray, band: float | None = None) -> np.ndarray:
+        """float32 ``(H, W)`` distances from the centre of the cell under `xy` (inf beyond `band`)."""
+        cell = self.grid.to_cell(np.asarray(xy, np.float64))
+        key = (int(cell[0]), int(cell[1]), None if band is None else float(band))
+        f = self._fields.get(key)
+        if f is not None:
+            self._fields.move_to_end(key)
+            return f
+        f = windowed_field(self.grid, cell, band)
+        f.setflags(write=False)
+        self._fields[key] = f
+        self.computed += 1
+        if len(self._fields) > self.max_fields:
+            self._fields.popitem(last=False)
+        return f
+
+    def at_cells(self, xy: np.ndarray, band: float | None = None) -> np.ndarray:
+        """float32 ``(M,)`` distances from `xy` to every navigable cell (the order of `cells`)."""
+        return self.field(xy, band).ravel()[self.flat_cells]
+
+    def distance(self, src: np.ndarray, dst: np.ndarray, band: float | None = None) -> np.ndarray:
+        """float64 ``(...)`` distances from the point `src` to points `dst` ``(..., 2)``."""
+        return self.grid.lookup(self.field(src, band), np.asarray(dst, np.float64)).astype(np.float64)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# G_ref
+
+
+def _pair_distances(
+    cache: GeodesicCache, targets: np.ndarray, band: float | None, full: bool = False
+) -> np.ndarray:
+    """float64 ``(K, K)`` target distances: entry (i, j) and (j, i), i < j, from target i's field."""
+    k = len(targets)
+    d = np.zeros((k, k))
+    for i in range(k - 1):
+        row = cache.distance(targets[i], targets[i + 1 :], None if full else band)
+        d[i, i + 1 :] = row
+        d[i + 1 :, i] = row
+    return d
+
+
+def compute_g_ref(
+    grid_or_cache: OccupancyGrid | GeodesicCache,
+    start: np.ndarray,
+    container: np.ndarray,
+    targets: np.ndarray,
+    goal: np.ndarray,
+    level: TaskLevel | None = None,
+) -> tuple[float, tuple[int, ...]]:
+    """G_ref (SPEC §6) and its visiting order.
+
+    start -> container -> repeatedly the geodesically closest remaining target (ties: lowest index) ->
+    goal, summing geodesic distances. `level` only narrows the fields computed (a speed-up; the result
+    does not depend on it).
+
+    Args:
+      start, container, goal: float ``(2,)``; targets: float ``(K, 2)``.
+    Returns:
+      (g_ref in metres, order of target indices).
+    Raises:
+      EpisodeError: if some leg is unreachable.
+    """
+    cache = grid_or_cache if isinstance(grid_or_cache, GeodesicCache) else GeodesicCache(grid_or_cache)
+    start, container, goal = (np.asarray(p, np.float64).reshape(2) for p in (start, container, goal))
+    targets = np.asarray(targets, np.float64).reshape(-1, 2)
+    goal_band, target_band = (level.goal_range[1], level.obj_dist_max) if level else (None, None)
+    to_goal = cache.distance(goal, np.vstack([start, container, targets]), goal_band)
+    if not np.all(np.isfinite(to_goal)):
+        to_goal = cache.distance(goal, np.vstack([start, container, targets]), None)
+    # By the triangle inequality through the goal, the start and the nearest target lie within this band of
+    # the container; the slack covers the fast-marching error.
+    bound = to_goal[1] + max(to_goal[0], to_goal[2:].min()) + BAND_SLACK
+    container_band = math.ceil(bound * 10) / 10 if level and math.isfinite(bound) else None
+    from_container = cache.distance(container, np.vstack([start, targets]), container_band)
+    if not np.isfinite(from_container[0]) or not np.any(np.isfinite(from_container[1:])):
+        from_container = cache.distance(container, np.vstack([start, targets]), None)
+    pairs = _pair_distances(cache, targets, target_band)
+    total = float(from_container[0])
+    if not math.isfinite(total):
+        raise EpisodeError("G_ref: the container is unreachable from the start")
+    remaining = list(range(len(targets)))
+    order: list[int] = []
+    while remaining:
+        cand = from_container[1:][remaining] if not order else pairs[order[-1], remaining]
+        if order and not np.any(np.isfinite(cand)):
+            # Every remaining target is beyond the pair band: read them from the previous target's own
+            # field, narrowed to the bound through the goal.
+            prev = order[-1]
+            bound = to_goal[2 + prev] + to_goal[2:][remaining].min() + BAND_SLACK
+            band = math.ceil(bound * 10) / 10 if level and math.isfinite(bound) else None
+            cand = cache.distance(targets[prev], targets[remaining], band)
+            if not np.any(np.isfinite(cand)):
+                cand = cache.distance(targets[prev], targets[remaining], None)
+        if not np.any(np.isfinite(cand)):
+            raise EpisodeError("G_ref: a target is unreachable")
+        best = int(np.argmin(cand))
+        total += float(cand[best])
+        order.append(remaining.pop(best))
+    last = to_goal[2 + order[-1]]
+    if not np.isfinite(last):
+        raise EpisodeError("G_ref: the goal is unreachable")
+    return total + float(last), tuple(order)
+
+
+def reference_waypoints(ep: Episode) -> np.ndarray:
+    """float64 ``(K + 3, 2)``: start, container, the targets in G_ref order, goal."""
+    return np.vstack([ep.start_position, ep.container, ep.targets[list(ep.reference_order)], ep.goal])
+
+
+def geodesic_path(grid: OccupancyGrid, start_xy: np.ndarray, goal_xy: np.ndarray) -> np.ndarray:
+    """A shortest path for pictures: float64 ``(M, 2)`` from `start_xy` to `goal_xy`.
+
+    Steepest descent over the 8 neighbours on the goal's geodesic field (largest decrease per metre);
+    should it stall, the shortest path of the 8-connected cell graph (scipy Dijkstra) is used instead.
+
+    Raises:
+      EpisodeError: if either end is off the navigable cells or they are not connected.
+    """
+    start_xy, goal_xy = np.asarray(start_xy, np.float64), np.asarray(goal_xy, np.float64)
+    for name, p in (("start", start_xy), ("goal", goal_xy)):
+        if not bool(grid.is_navigable(p)):
+            raise EpisodeError(f"geodesic_path: {name} {tuple(np.round(p, 3))} is not navigable")
+    field = grid.geodesic_field(goal_xy).astype(np.float64)
+    src, dst = tuple(grid.to_cell(start_xy)), tuple(grid.to_cell(goal_xy))
+    if not np.isfinite(field[src]):
+        raise EpisodeError("geodesic_path: start and goal are not connected")
+    h, w = field.shape
+    steps = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx]
+    cells = [src]
+    cur = src
+    while cur != dst:
+        best, best_rate = None, 0.0
+        for dy, dx in steps:
+            n = (cur[0] + dy, cur[1] + dx)
+            if 0 <= n[0] < h and 0 <= n[1] < w and np.isfinite(field[n]):
+                rate = (field[cur] - field[n]) / math.hypot(dy, dx)
+                if rate > best_rate:
+                    best, best_rate = n, rate
+        if best is None or len(cells) > h * w:
+            cells = _graph_path(grid, src, dst)
+            break
+        cells.append(best)
+        cur = best
+    pts = grid.to_world(np.asarray(cells))
+    return np.vstack([start_xy, pts[1:-1], goal_xy]) if len(pts) > 1 else np.vstack([start_xy, goal_xy])
+
+
+def _graph_path(grid: OccupancyGrid, src: tuple[int, int], dst: tuple[int, int]) -> list[tuple[int, int]]:
+    """Cells of a shortest 8-connected path (scipy Dijkstra with predecessors)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import dijkstra
+
+    h, w = grid.shape
+    idx = -np.ones((h, w), np.int64)
+    cells = grid.navigable_cells()
+    idx[cells[:, 0], cells[:, 1]] = np.arange(len(cells))
+    rows, cols, vals = [], [], []
+    for dy, dx in [(0, 1), (1, 0), (1, 1), (1, -1)]:
+        xa, xb = (slice(0, w - dx), slice(dx, w)) if dx >= 0 else (slice(-dx, w), slice(0, w + dx))
+        a, b = idx[0 : h - dy, xa], idx[dy:h, xb]
+        ok = (a >= 0) & (b >= 0)
+        rows.append(a[ok])
+        cols.append(b[ok])
+        vals.append(np.full(ok.sum(), math.hypot(dx, dy)))
+    graph = sp.coo_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(len(cells), len(cells))
+    ).tocsr()
+    _, pred = dijkstra(graph, directed=False, indices=int(idx[dst]), return_predecessors=True)
+    path, node = [], int(idx[src])
+    while node >= 0:
+        path.append(tuple(int(c) for c in cells[node]))
+        node = int(pred[node])
+    return path
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Sampling
+
+
+def episode_id(split: str, level: str, num_objects: int, seed: int, index: int) -> str:
+    """``"{split}-{level}-k{K}-s{seed}-{index:06d}"``."""
+    return f"{split}-{level}-k{int(num_objects)}-s{int(seed)}-{int(index):06d}"
+
+
+def _key(text: str) -> int:
+    return int.from_bytes(hashlib.sha256(text.encode()).digest()[:4], "little")
+
+
+def episode_rng(split: str, level: str, num_objects: int, seed: int, index: int) -> np.random.Generator:
+    """The PCG64 stream of episode `index` of ``(split, level, K, seed)``."""
+    words = [
+        int(EPISODE_GENERATOR_VERSION),
+        _key(split),
+        _key(level),
+        int(num_objects),
+        int(seed),
+        int(index),
+    ]
+    return np.random.Generator(np.random.PCG64(words))
+
+
+def _check_args(split: str, level: str, num_objects: int, seed: int) -> TaskLevel:
+    if split not in SPLITS:
+        raise ConfigError(f"unknown split {split!r}; known: {', '.join(SPLITS)}")
+    lvl = get_level(level)
+    if isinstance(num_objects, bool) or not isinstance(num_objects, int | np.integer):
+        raise ConfigError(f"num_objects must be an integer, got {num_objects!r}")
+    if not K_MIN <= int(num_objects) <= K_MAX:
+        raise ConfigError(f"num_objects must be in {K_MIN}..{K_MAX}, got {num_objects}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or int(seed) < 0:
+        raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
+    return lvl
+
+
+@functools.lru_cache(maxsize=8)
+def scene_cache(family: str, seed: int) -> GeodesicCache:
+    """The `GeodesicCache` of one scene, built once per process (a few scenes are kept)."""
+    return GeodesicCache(load_grid(family, int(seed)))
+
+
+def _far_from(points: np.ndarray, others: Sequence[np.ndarray], min_dist: float) -> np.ndarray:
+    """bool ``(M,)``: `points` ``(M, 2)`` at least `min_dist` (planar) from every point of `others`."""
+    ok = np.ones(len(points), bool)
+    for p in others:
+        ok &= (points[:, 0] - p[0]) ** 2 + (points[:, 1] - p[1]) ** 2 >= min_dist**2
+    return ok
+
+
+def _place(
+    cache: GeodesicCache, lvl: TaskLevel, k: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """One try at goal, targets, container and start in one scene; None if some step has no candidate.
+
+    Every choice is uniform over the navigable cells that satisfy the constraints so far (targets one by
+    one: each new target within obj-dist-max of an earlier one, so every target has such a neighbour).
+    """
+    m = SAMPLING_MARGIN
+    lo, hi = lvl.goal_range
+    goal = cache.centres[int(rng.integers(len(cache.centres)))]
+    dg = cache.at_cells(goal, hi)
+    ring = np.flatnonzero((dg >= lo + m) & (dg <= hi - m))  # candidate cells for everything else
+    pts = cache.centres[ring]
+    flat = cache.flat_cells[ring]
+    free = _far_from(pts, [goal], TARGET_SEPARATION)
+    within = np.ones(len(ring), bool)
+    targets: list[np.ndarray] = []
+    for j in range(k):
+        cand = np.flatnonzero(free & within)
+        if len(cand) == 0:
+            return None
+        t = pts[int(cand[rng.integers(len(cand))])]
+        targets.append(t)
+        if j < k - 1:
+            dt = cache.field(t, lvl.obj_dist_max).ravel()[flat]
+            free &= (dt >= lvl.obj_dist_min + m) & _far_from(pts, [t], TARGET_SEPARATION)
+            near = dt <= lvl.obj_dist_max - m
+            within = within | near if j > 0 else near
+    cand = np.flatnonzero(_far_from(pts, [goal, *targets], OBJECT_CLEARANCE))
+    if len(cand) == 0:
+        return None
+    container = pts[int(cand[rng.integers(len(cand))])]
+    cand = cand[_far_from(pts[cand], [container], OBJECT_CLEARANCE)]
+    if len(cand) == 0:
+        return None
+    start = pts[int(cand[rng.integers(len(cand))])]
+    return goal, np.asarray(targets), container, start
+
+
+def sample_episode(split: str, level: str, num_objects: int, seed: int, index: int) -> Episode:
+    """Episode `index` of ``(split, level, K, seed)``, made alone (the same as in `sample_episodes`).
+
+    Raises:
+      EpisodeError: if no scene draw of its stream admits the episode (names split, level, K, seed, index).
+    """
+    lvl = _check_args(split, level, num_objects, seed)
+    family, seeds = scene_seeds(split)
+    rng = episode_rng(split, level, num_objects, seed, index)
+    for _ in range(MAX_SCENE_DRAWS):
+        sseed = int(seeds[int(rng.integers(len(seeds)))])
+        cache = scene_cache(family, sseed)
+        for _ in range(MAX_PLACEMENT_TRIES):
+            placed = _place(cache, lvl, int(num_objects), rng)
+            if placed is None:
+                continue
+            goal, targets, container, start = placed
+            yaw = round(float(rng.uniform(0.0, _TWO_PI)), YAW_DECIMALS) % _TWO_PI
+            colors = tuple(
+                int(c) for c in rng.choice(len(TARGET_NAMES), size=int(num_objects), replace=False)
+            )
+            g_ref, order = compute_g_ref(cache, start, container, targets, goal, lvl)
+            return Episode(
+                episode_id=episode_id(split, level, num_objects, seed, index),
+                scene_id=scene_id(family, sseed),
+                scene_family=family,
+                scene_seed=sseed,
+                split=split,
+                level=level,
+                num_objects=int(num_objects),
+                start_position=start,
+                start_yaw=yaw,
+                goal=goal,
+                targets=targets,
+                target_colors=colors,
+                container=container,
+                g_ref=round(g_ref, POSITION_DECIMALS),
+                reference_order=order,
+            )
+    raise EpisodeError(
+        f"cannot place episode {index} of split {split!r}, level {level!r}, K={num_objects}, seed {seed}: "
+        f"no placement in {MAX_SCENE_DRAWS} scene draws x {MAX_PLACEMENT_TRIES} tries"
+    )
+
+
+def first_scene(split: str, level: str, num_objects: int, seed: int, index: int) -> int:
+    """Scene seed of the first scene draw of an episode's stream (where it almost always lands)."""
+    _, seeds = scene_seeds(split)
+    return int(seeds[int(episode_rng(split, level, num_objects, seed, index).integers(len(seeds)))])
+
+
+def _sample_chunk(args: tuple[str, str, int, int, list[int]]) -> list[Episode]:
+    split, level, k, seed, indices = args
+    return [sample_episode(split, level, k, seed, i) for i in indices]
+
+
+def scene_chunks(keys: Sequence[Any], workers: int) -> list[list[int]]:
+    """Positions ``0..len(keys)-1`` grouped by key, large groups split, largest first (load balance)."""
+    groups: dict[Any, list[int]] = collections.defaultdict(list)
+    for pos, key in enumerate(keys):
+        groups[key].append(pos)
+    limit = max(1, math.ceil(len(keys) / max(1, 2 * workers)))
+    chunks = [g[i : i + limit] for g in groups.values() for i in range(0, len(g), limit)]
+    return sorted(chunks, key=lambda c: (-len(c), c[0]))
+
+
+def run_chunks(
+    fn: Callable[[Any], list[Any]],
+    tasks: Sequence[Any],
+    sizes: Sequence[int],
+    workers: int,
+    progress: Callable[[int], None] | None,
+) -> list[list[Any]]:
+    """``[fn(t) for t in tasks]``, in `workers` spawned processes when > 1; `progress(size)` per task done."""
+    results: list[list[Any] | None] = [None] * len(tasks)
+    if workers <= 1 or len(tasks) <= 1:
+        for i, task in enumerate(tasks):
+            results[i] = fn(task)
+            if progress:
+                progress(sizes[i])
+        return results  # type: ignore[return-value]
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(min(workers, len(tasks))) as pool:
+        pending = {i: pool.apply_async(fn, (task,)) for i, task in enumerate(tasks)}
+        # Collect in submission order (largest first); every result is waited for, errors re-raised here.
+        for i, res in pending.items():
+            results[i] = res.get()
+            if progress:
+                progress(sizes[i])
+    return results  # type: ignore[return-value]
+
+
+def sample_episodes(
+    split: str,
+    level: str,
+    num_episodes: int,
+    num_objects: int = 4,
+    seed: int = 0,
+    workers: int = 1,
+    progress: Callable[[int], None] | None = None,
+) -> list[Episode]:
+    """Episodes ``0..num_episodes-1`` of ``(split, level, K, seed)``; identical for any `workers`.
+
+    Work is grouped by each episode's first scene draw so a process builds a scene's grid once.
+    `progress(n)` is called as batches of n episodes finish.
+
+    Raises:
+      ConfigError: unknown split or level, K outside 1..K_MAX, negative seed or count.
+      EpisodeError: an episode that cannot be placed.
+    """
+    _check_args(split, level, num_objects, seed)
+    if isinstance(num_episodes, bool) or not isinstance(num_episodes, int | np.integer) or num_episodes < 0:
+        raise ConfigError(f"num_episodes must be a non-negative integer, got {num_episodes!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
+        raise ConfigError(f"workers must be a positive integer, got {workers!r}")
+    k, seed = int(num_objects), int(seed)
+    scenes = [first_scene(split, level, k, seed, i) for i in range(num_episodes)]
+    chunks = scene_chunks(scenes, workers)
+    tasks = [(split, level, k, seed, c) for c in chunks]
+    done = run_chunks(_sample_chunk, tasks, [len(c) for c in chunks], workers, progress)
+    out: list[Episode | None] = [None] * num_episodes
+    for chunk, eps in zip(chunks, done, strict=True):
+        for i, ep in zip(chunk, eps, strict=True):
+            out[i] = ep
+    return out  # type: ignore[return-value]
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Validation
+
+
+def _fail(ep: Episode, field: str, problem: str) -> EpisodeError:
+    return EpisodeError(f"episode {ep.episode_id}: field {field!r}: {problem}")
+
+
+def _fmt(p: np.ndarray) -> str:
+    return "(" + ", ".join(f"{v:.3f}" for v in np.ravel(p)) + ")"
+
+
+def validate_episode(ep: Episode, grid: OccupancyGrid | GeodesicCache | None = None) -> None:
+    """Re-check every constraint of `ep` in its scene's grid (loaded from the splits when None).
+
+    Checks: generator version; ids (scene id vs family/seed, split's family and seeds, episode id vs split,
+    level and K); K and shapes; colours distinct palette indices; yaw in [0, 2π); every position finite,
+    at a navigable cell's centre; goal-range of the targets, container and start; obj-dist-min between all
+    targets and obj-dist-max to at least one other; planar clearances; G_ref and its greedy order recomputed.
+
+    Raises:
+      EpisodeError: naming the episode id and the field at fault.
+    """
+    if ep.generator_version != EPISODE_GENERATOR_VERSION:
+        raise _fail(
+            ep,
+            "generator_version",
+            f"{ep.generator_version!r} is not this code's {EPISODE_GENERATOR_VERSION!r}",
+        )
+    if ep.split not in SPLITS:
+        raise _fail(ep, "split", f"unknown split {ep.split!r}")
+    try:
+        lvl = get_level(ep.level)
+    except ConfigError:
+        raise _fail(ep, "level", f"unknown level {ep.level!r}") from None
+    family, seeds = SPLITS[ep.split]
+    if ep.scene_family != family:
+        raise _fail(ep, "scene_family", f"split {ep.split!r} uses family {family!r}, not {ep.scene_family!r}")
+    if ep.scene_seed not in seeds:
+        raise _fail(ep, "scene_seed", f"{ep.scene_seed} is not a scene seed of split {ep.split!r}")
+    try:
+        sid = parse_scene_id(ep.scene_id)
+    except ValueError as err:
+        raise _fail(ep, "scene_id", str(err)) from None
+    if sid != (ep.scene_family, ep.scene_seed):
+        raise _fail(
+            ep, "scene_id", f"{ep.scene_id!r} does not match family/seed {ep.scene_family}/{ep.scene_seed}"
+        )
+    k = ep.num_objects
+    if not K_MIN <= k <= K_MAX:
+        raise _fail(ep, "num_objects", f"must be in {K_MIN}..{K_MAX}, got {k}")
+    match = _ID_RE.match(ep.episode_id)
+    if not match or (match["split"], match["level"], int(match["k"])) != (ep.split, ep.level, k):
+        raise _fail(ep, "episode_id", f"expected '{ep.split}-{ep.level}-k{k}-s<seed>-<index>'")
+    shapes = {"start_position": (2,), "goal": (2,), "container": (2,), "targets": (k, 2)}
+    for name, shape in shapes.items():
+        a = getattr(ep, name)
+        if a.shape != shape:
+            raise _fail(ep, name, f"shape {a.shape}, expected {shape}")
+        if not np.all(np.isfinite(a)):
+            raise _fail(ep, name, "not finite")
+    colors = ep.target_colors
+    if len(colors) != k or len(set(colors)) != k or not all(0 <= c < len(TARGET_NAMES) for c in colors):
+        raise _fail(
+            ep, "target_colors", f"need {k} distinct indices in 0..{len(TARGET_NAMES) - 1}, got {colors}"
+        )
+    if sorted(ep.reference_order) != list(range(k)):
+        raise _fail(ep, "reference_order", f"not a permutation of 0..{k - 1}: {ep.reference_order}")
+    if not (math.isfinite(ep.start_yaw) and 0.0 <= ep.start_yaw < _TWO_PI):
+        raise _fail(ep, "start_yaw", f"{ep.start_yaw} is not in [0, 2π)")
+
+    if grid is None:
+        cache = scene_cache(ep.scene_family, ep.scene_seed)
+    elif isinstance(grid, GeodesicCache):
+        cache = grid
+    else:
+        cache = GeodesicCache(grid)
+    g = cache.grid
+    for name in shapes:
+        pts = getattr(ep, name).reshape(-1, 2)
+        nav = g.is_navigable(pts)
+        centre = g.to_world(g.to_cell(pts))
+        for i, p in enumerate(pts):
+            label = name if len(pts) == 1 and name != "targets" else f"{name}[{i}]"
+            if not nav[i]:
+                raise _fail(ep, label, f"{_fmt(p)} is not on a navigable cell")
+            if np.max(np.abs(p - centre[i])) > 1.5 * 10**-POSITION_DECIMALS:
+                raise _fail(ep, label, f"{_fmt(p)} is not a cell centre (nearest {_fmt(centre[i])})")
+
+    lo, hi = lvl.goal_range
+    for name, pts in (
+        ("targets", ep.targets),
+        ("container", ep.container[None]),
+        ("start_position", ep.start_position[None]),
+    ):
+        d = cache.distance(ep.goal, pts, hi)
+        for i, di in enumerate(d):
+            if not lo <= di <= hi:
+                label = f"{name}[{i}]" if name == "targets" else name
+                raise _fail(
+                    ep,
+                    label,
+                    f"geodesic distance to the goal {di:.3f} m is outside [{lo}, {hi}] ({ep.level})",
+                )
+    pairs = _pair_distances(cache, ep.targets, lvl.obj_dist_max)
+    for i in range(k):
+        for j in range(i + 1, k):
+            if pairs[i, j] < lvl.obj_dist_min:
+                raise _fail(
+                    ep,
+                    f"targets[{j}]",
+                    f"geodesic distance {pairs[i, j]:.3f} m to targets[{i}] is below "
+                    f"obj_dist_min {lvl.obj_dist_min}",
+                )
+        if k > 1 and not np.any(np.delete(pairs[i], i) <= lvl.obj_dist_max):
+            raise _fail(ep, f"targets[{i}]", f"no other target within obj_dist_max {lvl.obj_dist_max} m")
+
+    def planar(a: np.ndarray, b: np.ndarray) -> float:
+        return float(np.hypot(*(np.asarray(a) - np.asarray(b))))
+
+    for i, t in enumerate(ep.targets):
+        others = [("goal", ep.goal)] + [(f"targets[{j}]", ep.targets[j]) for j in range(i)]
+        for other, p in others:
+            if planar(t, p) < TARGET_SEPARATION:
+                raise _fail(ep, f"targets[{i}]", f"closer than {TARGET_SEPARATION} m (planar) to {other}")
+    for other, p in [("goal", ep.goal)] + [(f"targets[{j}]", t) for j, t in enumerate(ep.targets)]:
+        if planar(ep.container, p) < OBJECT_CLEARANCE:
+            raise _fail(ep, "container", f"closer than {OBJECT_CLEARANCE} m (planar) to {other}")
+    objects = [("goal", ep.goal), ("container", ep.container)] + [
+        (f"targets[{j}]", t) for j, t in enumerate(ep.targets)
+    ]
+    for other, p in objects:
+        if planar(ep.start_position, p) < OBJECT_CLEARANCE:
+            raise _fail(ep, "start_position", f"closer than {OBJECT_CLEARANCE} m (planar) to {other}")
+
+    _check_g_ref(ep, cache, lvl)
+
+
+def _check_g_ref(ep: Episode, cache: GeodesicCache, lvl: TaskLevel) -> None:
+    """G_ref within `G_REF_TOLERANCE` of its recomputation, and the stored order greedy up to near-ties."""
+    try:
+        g_ref, order = compute_g_ref(cache, ep.start_position, ep.container, ep.targets, ep.goal, lvl)
+    except EpisodeError as err:
+        raise _fail(ep, "g_ref", str(err)) from None
+    if abs(g_ref - ep.g_ref) > G_REF_TOLERANCE:
+        raise _fail(ep, "g_ref", f"stored {ep.g_ref:.3f} m, recomputed {g_ref:.3f} m")
+    if tuple(order) == ep.reference_order:
+        return
+    # A different order is accepted only if each step is a closest remaining target up to the tolerance.
+    full = _pair_distances(cache, ep.targets, None, full=True)
+    legs = cache.distance(ep.container, ep.targets, None)
+    remaining = set(range(ep.num_objects))
+    for j in ep.reference_order:
+        if legs[j] > min(legs[r] for r in remaining) + G_REF_TOLERANCE:
+            raise _fail(ep, "reference_order", f"{ep.reference_order} is not G_ref's order {order}")
+        remaining.discard(j)
+        legs = full[j]

@@ -1,0 +1,387 @@
+"""Long-HOT episodes: levels, constrained sampling (checked independently), determinism, G_ref, validation."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from longhot_mjx.errors import ConfigError, EpisodeError
+from longhot_mjx.scenes import episodes as E
+from longhot_mjx.scenes.levels import TaskLevel, get_level, load_levels, parse_levels
+from longhot_mjx.scenes.objects import K_MAX, OBJECT_RADIUS, TARGET_NAMES
+from longhot_mjx.scenes.splits import SPLITS, load_grid
+
+#: Dijkstra on the 8-connected grid overestimates a straight distance by up to 1/cos(22.5°) ≈ 8.24%.
+OCTILE = 1.0824
+#: Slack (m) for cell quantisation and the fast-marching error when comparing with another method.
+SLACK = 0.15
+#: sha256 of `json.dumps([ep.to_dict() ...], sort_keys=True)` of test/default/K=4/seed 0, episodes 0..2.
+#: A change of the sampler, of the scenes or of the geodesic fields changes it: such a change must bump
+#: EPISODE_GENERATOR_VERSION (published episode files would no longer validate) and re-pin this.
+PINNED_DIGEST = "de7aae193599312d55cdc4399772c853e1a7522beb34d2eed29275535f9d3bff"
+
+
+def _ind_fields(grid, sources):
+    """Independent distances: Dijkstra (octile-biased) and whole-grid FMM fields from each source."""
+    return [(grid.dijkstra_field(s), grid.geodesic_field(s)) for s in sources]
+
+
+def check_episode_independently(ep: E.Episode) -> None:
+    """Every SPEC §2 constraint of `ep`, recomputed here without `validate_episode`."""
+    lvl = get_level(ep.level)
+    family, seeds = SPLITS[ep.split]
+    assert ep.scene_family == family and ep.scene_seed in seeds
+    assert ep.scene_id == f"{family}-{ep.scene_seed:05d}"
+    k = ep.num_objects
+    assert ep.targets.shape == (k, 2) and len(ep.target_colors) == k
+    assert len(set(ep.target_colors)) == k and all(0 <= c < len(TARGET_NAMES) for c in ep.target_colors)
+    assert sorted(ep.reference_order) == list(range(k))
+    assert 0.0 <= ep.start_yaw < 2 * math.pi
+    grid = load_grid(ep.scene_family, ep.scene_seed)
+    pts = np.vstack([ep.goal, ep.targets, ep.container, ep.start_position])
+    # Every position is the centre of a navigable cell (cell index computed here, not by the grid).
+    ij = np.floor((pts - grid.origin) / grid.cell_size).astype(int)
+    assert np.all(grid.navigable[ij[:, 1], ij[:, 0]])
+    np.testing.assert_allclose(pts, grid.origin + (ij + 0.5) * grid.cell_size, atol=1e-6)
+    (goal_dij, goal_fmm), *target_fields = _ind_fields(grid, [ep.goal, *ep.targets])
+    lo, hi = lvl.goal_range
+
+    def at(field, p):
+        c = np.floor((np.asarray(p) - grid.origin) / grid.cell_size).astype(int)
+        return float(field[c[1], c[0]])
+
+    for p in [*ep.targets, ep.container, ep.start_position]:
+        d_dij, d_fmm = at(goal_dij, p), at(goal_fmm, p)
+        assert lo - SLACK <= d_fmm <= hi + SLACK
+        assert d_dij >= lo - SLACK and d_dij / OCTILE <= hi + SLACK
+    for i in range(k):
+        d_dij = [at(target_fields[i][0], ep.targets[j]) for j in range(k) if j != i]
+        d_fmm = [at(target_fields[i][1], ep.targets[j]) for j in range(k) if j != i]
+        assert all(d >= lvl.obj_dist_min - SLACK for d in d_fmm)
+        assert all(d >= lvl.obj_dist_min - SLACK for d in d_dij)
+        if k > 1:
+            assert min(d_fmm) <= lvl.obj_dist_max + SLACK
+            assert min(d_dij) / OCTILE <= lvl.obj_dist_max + SLACK
+    # Planar clearances: no two cylinders overlap; the container and the start keep 1 m from the objects.
+    objs = np.vstack([ep.goal, ep.targets])
+    for i in range(len(objs)):
+        for j in range(i + 1, len(objs)):
+            assert np.hypot(*(objs[i] - objs[j])) > 2 * OBJECT_RADIUS
+    assert np.min(np.hypot(*(objs - ep.container).T)) >= 1.0 - 1e-9
+    assert np.min(np.hypot(*(np.vstack([objs, ep.container]) - ep.start_position).T)) >= 1.0 - 1e-9
+    # G_ref by brute force over whole-grid FMM fields from the container and every target; the same legs
+    # by Dijkstra bound it from above and (octile bias) from below.
+    c_dij, c_fmm = grid.dijkstra_field(ep.container), grid.geodesic_field(ep.container)
+    legs, dij = [at(c_fmm, ep.start_position)], [at(c_dij, ep.start_position)]
+    prev, remaining, order = (c_dij, c_fmm), list(range(k)), []
+    while remaining:
+        d = [at(prev[1], ep.targets[j]) for j in remaining]
+        j = remaining.pop(int(np.argmin(d)))
+        legs.append(min(d))
+        dij.append(at(prev[0], ep.targets[j]))
+        order.append(j)
+        prev = target_fields[j]
+    legs.append(at(goal_fmm, ep.targets[order[-1]]))
+    dij.append(at(goal_dij, ep.targets[order[-1]]))
+    assert ep.g_ref == pytest.approx(sum(legs), abs=0.05 * (k + 2))
+    assert sum(dij) / OCTILE - SLACK <= ep.g_ref <= sum(dij) + SLACK
+
+
+# -- levels ------------------------------------------------------------------------------------------------
+
+
+def test_packaged_levels_match_the_paper():
+    levels = load_levels()
+    assert list(levels) == ["default", "hard", "harder"]
+    assert levels["default"] == TaskLevel("default", (2.0, 15.0), 2.0, 10.0)
+    assert levels["hard"] == TaskLevel("hard", (5.0, 20.0), 5.0, 20.0)
+    assert levels["harder"] == TaskLevel("harder", (5.0, 30.0), 5.0, 30.0)
+    with pytest.raises(ConfigError, match="unknown task level 'easy'"):
+        get_level("easy")
+
+
+@pytest.mark.parametrize(
+    "data, key",
+    [
+        ({"x": {"goal_range": [2, 15], "obj_dist_min": 2}}, "x.obj_dist_max"),
+        ({"x": {"goal_range": [2, 15], "obj_dist_min": 2, "obj_dist_max": 3, "extra": 1}}, "x.extra"),
+        ({"x": {"goal_range": [2], "obj_dist_min": 2, "obj_dist_max": 3}}, "x.goal_range"),
+        ({"x": {"goal_range": [2, "a"], "obj_dist_min": 2, "obj_dist_max": 3}}, "x.goal_range[1]"),
+        ({"x": {"goal_range": [2, 15], "obj_dist_min": True, "obj_dist_max": 3}}, "x.obj_dist_min"),
+        ({"x": {"goal_range": [9, 3], "obj_dist_min": 2, "obj_dist_max": 3}}, "goal_range"),
+        ({"x": {"goal_range": [2, 15], "obj_dist_min": 4, "obj_dist_max": 3}}, "obj_dist_min"),
+        ({"x": [1, 2]}, "'x'"),
+    ],
+)
+def test_bad_levels_name_the_key(data, key):
+    with pytest.raises(ConfigError, match=key.replace("[", r"\[").replace("]", r"\]")):
+        parse_levels(data, "levels.yaml")
+
+
+def test_bad_levels_file(tmp_path):
+    bad = tmp_path / "levels.yaml"
+    bad.write_text("default: {goal_range: [2, 15], obj_dist_min: 2, obj_dist_max: [\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_levels(bad)
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_levels(tmp_path / "missing.yaml")
+
+
+# -- sampling ----------------------------------------------------------------------------------------------
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    level=st.sampled_from(["default", "hard", "harder"]),
+    k=st.integers(1, K_MAX),
+    seed=st.integers(0, 2**31 - 1),
+    index=st.integers(0, 10**6),
+)
+def test_sampled_episodes_satisfy_every_constraint(level, k, seed, index):
+    ep = E.sample_episode("test", level, k, seed, index)
+    assert ep.episode_id == f"test-{level}-k{k}-s{seed}-{index:06d}"
+    check_episode_independently(ep)
+    E.validate_episode(ep)
+
+
+def test_default_k4_batch_satisfies_every_constraint():
+    for ep in E.sample_episodes("test", "default", 4, 4, seed=7):
+        check_episode_independently(ep)
+
+
+def test_same_arguments_same_bytes_for_any_worker_count():
+    a = E.sample_episodes("test", "default", 6, 3, seed=11, workers=1)
+    b = E.sample_episodes("test", "default", 6, 3, seed=11, workers=2)
+    ja = json.dumps([ep.to_dict() for ep in a], sort_keys=True)
+    assert ja == json.dumps([ep.to_dict() for ep in b], sort_keys=True)
+    # Any episode can be regenerated alone, and a different seed gives different episodes.
+    assert E.sample_episode("test", "default", 3, 11, 4) == a[4]
+    c = E.sample_episodes("test", "default", 6, 3, seed=12)
+    assert all(x.to_dict() != y.to_dict() for x, y in zip(a, c, strict=True))
+
+
+def test_pinned_digest():
+    eps = E.sample_episodes("test", "default", 3, 4, seed=0)
+    text = json.dumps([ep.to_dict() for ep in eps], sort_keys=True)
+    assert hashlib.sha256(text.encode()).hexdigest() == PINNED_DIGEST
+
+
+def test_progress_is_reported_for_every_episode():
+    seen = []
+    E.sample_episodes("test", "default", 5, 2, seed=3, progress=seen.append)
+    assert sum(seen) == 5
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"split": "nope"}, "unknown split"),
+        ({"level": "easy"}, "unknown task level"),
+        ({"num_objects": 0}, "num_objects must be in 1..8"),
+        ({"num_objects": 9}, "num_objects must be in 1..8"),
+        ({"seed": -1}, "seed must be a non-negative"),
+        ({"num_episodes": -2}, "num_episodes"),
+        ({"workers": 0}, "workers"),
+    ],
+)
+def test_bad_arguments(kwargs, match):
+    args = {"split": "test", "level": "default", "num_episodes": 1, "num_objects": 4, "seed": 0, "workers": 1}
+    args.update(kwargs)
+    with pytest.raises(ConfigError, match=match):
+        E.sample_episodes(**args)
+
+
+def test_impossible_level_names_split_level_and_seed(monkeypatch):
+    # A goal range wider than any standard scene admits no episode.
+    impossible = TaskLevel("default", (80.0, 90.0), 1.0, 2.0)
+    monkeypatch.setattr(E, "get_level", lambda name: impossible)
+    monkeypatch.setattr(E, "MAX_SCENE_DRAWS", 2)
+    monkeypatch.setattr(E, "MAX_PLACEMENT_TRIES", 2)
+    with pytest.raises(EpisodeError, match=r"episode 5 of split 'test', level 'default', K=4, seed 9"):
+        E.sample_episode("test", "default", 4, 9, 5)
+
+
+# -- geodesic cache and fields -----------------------------------------------------------------------------
+
+
+def test_cache_keys_on_cell_and_band_and_is_bounded():
+    grid = load_grid("standard", 2000)
+    cache = E.GeodesicCache(grid, max_fields=2)
+    p = cache.centres[100]
+    f1 = cache.field(p, 5.0)
+    assert cache.field(p + 0.02, 5.0) is f1  # same cell
+    assert cache.computed == 1
+    f2 = cache.field(p, 8.0)
+    assert cache.computed == 2 and f2 is not f1
+    cache.field(cache.centres[200], 5.0)
+    cache.field(p, 5.0)  # evicted (LRU of 2), computed again
+    assert cache.computed == 4
+    assert np.all(np.isinf(f1[np.isfinite(f2) & (f2 > 5.0)]))
+
+
+def test_windowed_field_agrees_with_the_whole_grid():
+    grid = load_grid("standard", 2003)
+    cells = grid.navigable_cells()
+    for c in cells[:: len(cells) // 5][:5]:
+        full = grid.geodesic_field(grid.to_world(c))
+        win = E.windowed_field(grid, c, 6.0)
+        inside = full <= 5.9
+        assert np.all(np.isfinite(win[inside]))
+        np.testing.assert_allclose(win[inside], full[inside], atol=0.05)
+        assert np.all(np.isinf(win[full > 6.1]))
+
+
+# -- G_ref and paths on the tiny two-room flat -------------------------------------------------------------
+
+# Tiny flat: rooms x in [0, 4] and [4, 8], y in [0, 6]; the door in the partition x = 4 spans y in
+# [2.5, 3.7]. Every leg below is a straight segment clear of walls by more than the agent radius.
+START = np.array([0.95, 0.95])
+CONTAINER = np.array([0.95, 4.95])
+TARGETS = np.array([[3.45, 3.15], [2.95, 4.95], [1.95, 4.95]])
+GOAL = np.array([5.05, 3.15])  # in the east room, straight through the door from target 0
+
+
+def test_g_ref_by_hand_on_the_tiny_flat():
+    grid = load_grid("tiny", 0)
+    # container -> target 2 (1.0) -> target 1 (1.0, closer than target 0 at 1.868) -> target 0 -> goal.
+    expected = 4.0 + 1.0 + 1.0 + math.hypot(0.5, 1.8) + 1.6
+    g_ref, order = E.compute_g_ref(grid, START, CONTAINER, TARGETS, GOAL)
+    assert order == (2, 1, 0)
+    assert g_ref == pytest.approx(expected, abs=0.03)
+    # Narrowed fields (a level) give the same answer.
+    narrowed, narrowed_order = E.compute_g_ref(grid, START, CONTAINER, TARGETS, GOAL, get_level("default"))
+    assert narrowed == pytest.approx(g_ref, abs=1e-4) and narrowed_order == order
+
+
+def _around_corner(p: np.ndarray, c: np.ndarray, r: float) -> float:
+    """Length from `p` (below-left of `c`) to the top of the circle (c, r): tangent plus arc to the top."""
+    v = p - c
+    dist = math.hypot(*v)
+    tangent = math.sqrt(dist**2 - r**2)
+    # Tangent point on the side away from the wall, then the arc up to the top of the circle.
+    theta_t = math.atan2(v[1], v[0]) - math.acos(r / dist)
+    arc = (theta_t % (2 * math.pi)) - math.pi / 2
+    return tangent + r * arc
+
+
+def test_g_ref_goes_around_the_partition():
+    grid = load_grid("tiny", 0)
+    # One target in the west room's south-east corner, the goal straight east of it behind the partition
+    # (x in [3.95, 4.05], y in [0, 2.5]): the shortest path hugs the wall's end inflated by the agent
+    # radius: two arcs about (3.95, 2.5) and (4.05, 2.5) joined by 0.1 m over the top. On the grid a cell
+    # is free when its centre clears the box by more than 0.2 m, so the free space ends 0.2-0.3 m from the
+    # box: the geodesic lies between the paths for inflation radii 0.2 and 0.3.
+    target = np.array([[3.55, 0.55]])
+    goal = np.array([4.45, 0.55])
+    g_ref, order = E.compute_g_ref(grid, START, CONTAINER, target, goal)
+    over_wall = {r: 2 * _around_corner(target[0], np.array([3.95, 2.5]), r) + 0.1 for r in (0.2, 0.3)}
+    assert over_wall[0.2] == pytest.approx(4.6486, abs=1e-3)  # by hand: 2 (1.9805 + 0.2938) + 0.1
+    first_legs = 4.0 + math.hypot(*(target[0] - CONTAINER))
+    assert order == (0,)
+    assert first_legs + over_wall[0.2] <= g_ref <= first_legs + over_wall[0.3] + 0.05
+
+
+def test_reference_waypoints_and_geodesic_path():
+    grid = load_grid("tiny", 0)
+    g_ref, order = E.compute_g_ref(grid, START, CONTAINER, TARGETS, GOAL)
+    ep = _tiny_episode(order, g_ref)
+    way = E.reference_waypoints(ep)
+    np.testing.assert_allclose(way, np.vstack([START, CONTAINER, TARGETS[[2, 1, 0]], GOAL]))
+    total = 0.0
+    for a, b in zip(way[:-1], way[1:], strict=True):
+        path = E.geodesic_path(grid, a, b)
+        np.testing.assert_allclose(path[0], a)
+        np.testing.assert_allclose(path[-1], b)
+        assert np.all(grid.is_navigable(path))
+        steps = np.hypot(*np.diff(path, axis=0).T)
+        assert np.all(steps <= math.sqrt(2) * grid.cell_size + 1e-9)
+        total += steps.sum()
+    # An 8-neighbour polyline is at most octile-long.
+    assert g_ref - 0.05 <= total <= OCTILE * g_ref + 0.2
+    # Around the wall: the path crosses the door.
+    path = E.geodesic_path(grid, np.array([3.55, 0.55]), np.array([4.45, 0.55]))
+    crossing = path[np.argmin(np.abs(path[:, 0] - 4.0))]
+    assert 2.5 < crossing[1] < 3.7
+    with pytest.raises(EpisodeError, match="not navigable"):
+        E.geodesic_path(grid, np.array([4.0, 1.0]), GOAL)
+
+
+def _tiny_episode(order, g_ref) -> E.Episode:
+    return E.Episode(
+        episode_id="test-default-k3-s0-000000",
+        scene_id="tiny-00000",
+        scene_family="tiny",
+        scene_seed=0,
+        split="test",
+        level="default",
+        num_objects=3,
+        start_position=START,
+        start_yaw=0.0,
+        goal=GOAL,
+        targets=TARGETS,
+        target_colors=(0, 1, 2),
+        container=CONTAINER,
+        g_ref=g_ref,
+        reference_order=order,
+    )
+
+
+# -- validation --------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def episode() -> E.Episode:
+    return E.sample_episode("test", "default", 4, 0, 1)
+
+
+def _nearby_navigable(ep: E.Episode, p: np.ndarray, step: float) -> np.ndarray:
+    grid = load_grid(ep.scene_family, ep.scene_seed)
+    for d in [(step, 0), (-step, 0), (0, step), (0, -step)]:
+        q = np.round(p + np.array(d), 3)
+        if grid.is_navigable(q):
+            return q
+    raise AssertionError("no navigable neighbour")
+
+
+@pytest.mark.parametrize(
+    "change, field",
+    [
+        (lambda ep: {"generator_version": "0"}, "generator_version"),
+        (lambda ep: {"split": "val"}, "scene_family|scene_seed"),
+        (lambda ep: {"scene_id": "standard-02999"}, "scene_id"),
+        (lambda ep: {"episode_id": "test-hard-k4-s0-000001"}, "episode_id"),
+        (lambda ep: {"target_colors": (0, 0, 1, 2)}, "target_colors"),
+        (lambda ep: {"target_colors": (0, 1, 2, 8)}, "target_colors"),
+        (lambda ep: {"reference_order": (0, 1, 2, 2)}, "reference_order"),
+        (lambda ep: {"start_yaw": 2 * math.pi}, "start_yaw"),
+        (lambda ep: {"targets": ep.targets[:3]}, "targets"),
+        (lambda ep: {"goal": np.array([-3.0, -3.0])}, "goal"),
+        (lambda ep: {"container": ep.container + 0.02}, "container"),
+        (lambda ep: {"g_ref": ep.g_ref + 0.5}, "g_ref"),
+        (lambda ep: {"goal": ep.targets[0]}, "targets"),
+    ],
+)
+def test_validation_names_the_field(episode, change, field):
+    E.validate_episode(episode)
+    bad = dataclasses.replace(episode, **change(episode))
+    with pytest.raises(
+        EpisodeError, match=rf"episode test-default-k4-s0-000001|episode {bad.episode_id}"
+    ) as err:
+        E.validate_episode(bad)
+    assert any(f"field '{f}" in str(err.value) for f in field.split("|")), str(err.value)
+
+
+def test_validation_catches_a_violated_obj_dist_min(episode):
+    # Put target 1 next to target 0 (a neighbouring navigable cell).
+    targets = episode.targets.copy()
+    targets[1] = _nearby_navigable(episode, targets[0], 0.1)
+    bad = dataclasses.replace(episode, targets=targets)
+    with pytest.raises(EpisodeError, match=r"field 'targets\[1\]'.*(obj_dist_min|goal)"):
+        E.validate_episode(bad)
