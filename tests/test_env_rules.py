@@ -52,7 +52,9 @@ def test_pickup_closest_within_radius_and_two_target_limit():
 
 def test_container_needs_empty_hands_then_unlimited_load():
     env = tiny_env(
-        episode=dict(start_position=[2.0, 4.5], targets=[[2.2, 4.4], [2.0, 4.2], [2.0, 5.5]], container=[3.0, 5.0])
+        episode=dict(
+            start_position=[2.0, 4.5], targets=[[2.2, 4.4], [2.0, 4.2], [2.0, 5.5]], container=[3.0, 5.0]
+        )
     )
     s = run_actions(env, [PICKUP])[0]
     assert world(s).target_status.tolist() == [HELD, IN_SCENE, IN_SCENE]

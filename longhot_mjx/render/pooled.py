@@ -1,4 +1,4 @@
-"""The in-jit renderer of the transport environment: a pool episode plus its world state -> RGB-D (jittable)."""
+"""The in-jit renderer of the transport environment: pool episode and world state -> RGB-D (jittable)."""
 
 from __future__ import annotations
 
@@ -30,7 +30,12 @@ def render_scene(pool: EpisodePool, world: WorldState) -> raycast.RenderScene:
         [world.target_pos, jnp.zeros((pad, 2), jnp.float32), world.container_pos[None], pool.goal[ep][None]]
     )
     cyl_visible = jnp.concatenate(
-        [world.target_status == IN_SCENE, jnp.zeros((pad,), bool), ~world.container_held[None], jnp.ones((1,), bool)]
+        [
+            world.target_status == IN_SCENE,
+            jnp.zeros((pad,), bool),
+            ~world.container_held[None],
+            jnp.ones((1,), bool),
+        ]
     )
     cyl_rgb = jnp.asarray(style_rgb).at[:k].set(pool.target_rgb[ep])
     return raycast.RenderScene(
