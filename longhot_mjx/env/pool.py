@@ -17,7 +17,8 @@ import numpy as np
 import scipy.ndimage as ndi
 from flax import struct
 
-from longhot_mjx.errors import EpisodeError
+from longhot_mjx.errors import EpisodeError, SceneGenerationError
+from longhot_mjx.scenes.mjcf import SlotCounts, layout_arrays, slots_for
 from longhot_mjx.scenes.objects import CLASS_FURNITURE, CLASS_WALL, TARGET_RGB
 from longhot_mjx.scenes.occupancy import OccupancyGrid
 from longhot_mjx.scenes.splits import load_grid, load_plan
@@ -38,8 +39,9 @@ class EpisodePool:
       target_rgb: float32 (P, K, 3).
       container: float32 (P, 2).
       g_ref: float32 (P,) reference path length (m).
-      box_min: float32 (P, NB, 3) and box_max: float32 (P, NB, 3) axis-aligned obstacle boxes (walls then
-        furniture; padded slots are empty boxes far below the floor).
+      box_min: float32 (P, NB, 3) and box_max: float32 (P, NB, 3) axis-aligned obstacle boxes in the MJCF
+        template's slot order (`slots.walls` wall slots, then furniture slots; unused slots are tiny boxes
+        parked far below the floor, `box_valid` False).
       box_class: int32 (P, NB) `CLASS_WALL` / `CLASS_FURNITURE`.
       box_valid: bool (P, NB).
       goal_field: float32 (P, H, W) geodesic distance to the goal at every cell (extended into obstacles by
@@ -73,6 +75,7 @@ class EpisodePool:
     occupied: jnp.ndarray
     grid_origin: jnp.ndarray
     cell_size: float = struct.field(pytree_node=False, default=0.1)
+    slots: SlotCounts = struct.field(pytree_node=False, default=SlotCounts(0, 0))
     episode_ids: tuple[str, ...] = struct.field(pytree_node=False, default=())
     scene_ids: tuple[str, ...] = struct.field(pytree_node=False, default=())
 
@@ -106,23 +109,18 @@ def extend_field(field: np.ndarray, navigable: np.ndarray, cell_size: float) -> 
     return np.where(reach, field, out).astype(np.float32)
 
 
-def _episode_arrays(ep: Any, num_boxes: int, cell_size: float) -> dict[str, np.ndarray]:
-    """Host-side arrays of one episode (unpadded grids)."""
+def _episode_arrays(ep: Any, slots: SlotCounts, cell_size: float) -> dict[str, np.ndarray]:
+    """Host-side arrays of one episode (unpadded grids; boxes in the MJCF template's slot order)."""
     plan = load_plan(ep.scene_family, int(ep.scene_seed))
     grid: OccupancyGrid = load_grid(ep.scene_family, int(ep.scene_seed), cell_size)
-    boxes = plan.boxes3d
-    nb = len(boxes)
-    if nb > num_boxes:
-        raise EpisodeError(
-            f"episode {ep.episode_id}: scene {plan.scene_id} has {nb} boxes > {num_boxes} slots"
-        )
-    box_min = np.zeros((num_boxes, 3), np.float32) - 100.0
-    box_max = np.zeros((num_boxes, 3), np.float32) - 100.0
-    box_min[:nb] = boxes[:, :3] - boxes[:, 3:]
-    box_max[:nb] = boxes[:, :3] + boxes[:, 3:]
-    box_class = np.full(num_boxes, CLASS_WALL, np.int32)
-    box_class[len(plan.walls) : nb] = CLASS_FURNITURE
-    box_valid = np.arange(num_boxes) < nb
+    try:
+        layout = layout_arrays(plan, slots)
+    except SceneGenerationError as err:
+        raise EpisodeError(f"episode {ep.episode_id}: {err}") from err
+    box_min = (layout["geom_pos"] - layout["geom_size"]).astype(np.float32)
+    box_max = (layout["geom_pos"] + layout["geom_size"]).astype(np.float32)
+    box_class = np.where(np.arange(slots.boxes) < slots.walls, CLASS_WALL, CLASS_FURNITURE).astype(np.int32)
+    box_valid = layout["active"]
     targets = np.asarray(ep.targets, np.float64).reshape(-1, 2)
     goal_field = extend_field(grid.geodesic_field(np.asarray(ep.goal)), grid.navigable, cell_size)
     target_fields = np.stack(
@@ -160,30 +158,30 @@ def _pad_grid(a: np.ndarray, shape: tuple[int, int], fill: float | bool) -> np.n
 
 def build_pool(
     episodes: Sequence[Any],
-    num_boxes: int | None = None,
+    slots: SlotCounts | None = None,
     cell_size: float = 0.1,
     workers: int = 1,
 ) -> EpisodePool:
     """Stack `episodes` (objects with the fields of `scenes.episodes.Episode`) into an `EpisodePool`.
 
-    Host-only. `num_boxes` defaults to the largest box count among the episodes' scenes (pass the MJCF
-    template's slot count when the pool must match a compiled model). `workers` > 1 computes the geodesic
-    fields in that many processes; the result does not depend on it.
+    Host-only. Boxes follow the MJCF template's slots (`slots`, by default those of the episodes' scene
+    family; walls first, then furniture, each padded), so the pool can drive a compiled model. `workers` > 1
+    computes the geodesic fields in that many processes; the result does not depend on it.
     """
     if not episodes:
         raise EpisodeError("cannot build an episode pool from no episodes")
     ks = {int(ep.num_objects) for ep in episodes}
     if len(ks) != 1:
         raise EpisodeError(f"an episode pool needs one number of targets, got {sorted(ks)}")
-    if num_boxes is None:
-        num_boxes = max(len(load_plan(ep.scene_family, int(ep.scene_seed)).boxes3d) for ep in episodes)
+    if slots is None:
+        all_slots = [slots_for(f) for f in sorted({ep.scene_family for ep in episodes})]
+        slots = SlotCounts(max(s.walls for s in all_slots), max(s.furniture for s in all_slots))
+    n = len(episodes)
     if workers > 1:
         with cf.ProcessPoolExecutor(workers) as ex:
-            parts = list(
-                ex.map(_episode_arrays, episodes, [num_boxes] * len(episodes), [cell_size] * len(episodes))
-            )
+            parts = list(ex.map(_episode_arrays, episodes, [slots] * n, [cell_size] * n, chunksize=8))
     else:
-        parts = [_episode_arrays(ep, num_boxes, cell_size) for ep in episodes]
+        parts = [_episode_arrays(ep, slots, cell_size) for ep in episodes]
     shape = (max(p["navigable"].shape[0] for p in parts), max(p["navigable"].shape[1] for p in parts))
     fills = {
         "goal_field": FAR,
@@ -199,6 +197,7 @@ def build_pool(
     return EpisodePool(
         **stacked,
         cell_size=float(cell_size),
+        slots=slots,
         episode_ids=tuple(str(ep.episode_id) for ep in episodes),
         scene_ids=tuple(str(ep.scene_id) for ep in episodes),
     )
@@ -213,6 +212,7 @@ def save_pool(pool: EpisodePool, path: str) -> None:
         f.name: np.asarray(getattr(pool, f.name)) for f in dataclasses.fields(pool) if f.name not in _STATIC
     }
     arrays["cell_size"] = np.float32(pool.cell_size)
+    arrays["slots"] = np.asarray([pool.slots.walls, pool.slots.furniture], np.int64)
     arrays["episode_ids"] = np.asarray(pool.episode_ids, dtype=str)
     arrays["scene_ids"] = np.asarray(pool.scene_ids, dtype=str)
     d = os.path.dirname(os.path.abspath(path))
@@ -227,7 +227,7 @@ def save_pool(pool: EpisodePool, path: str) -> None:
             os.unlink(tmp)
 
 
-_STATIC = ("cell_size", "episode_ids", "scene_ids")
+_STATIC = ("cell_size", "slots", "episode_ids", "scene_ids")
 
 
 def load_pool(path: str) -> EpisodePool:
@@ -244,6 +244,7 @@ def load_pool(path: str) -> EpisodePool:
     return EpisodePool(
         **kw,
         cell_size=float(data["cell_size"]),
+        slots=SlotCounts(int(data["slots"][0]), int(data["slots"][1])),
         episode_ids=tuple(str(s) for s in data["episode_ids"]),
         scene_ids=tuple(str(s) for s in data["scene_ids"]),
     )

@@ -10,7 +10,7 @@ Conventions shared with every renderer of the project:
 - Classes: int8 ``(H, W)`` from `objects.CLASS_*`, from MuJoCo's segmentation pass mapped through
   geom id -> class (`GeomLayout.geom_classes`); nothing hit is `CLASS_NONE`.
 
-The agent's own capsule (geom group `GROUP_AGENT`) is never drawn; the ceiling is.
+The agent's own collision sphere (geom group `GROUP_AGENT`) is never drawn; the ceiling is.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ Geom order (see `GeomLayout`; the same for every family, only the slot counts di
     furniture         furn_000 ... boxes, world body, collide with the agent      group 0
     targets           target_0 ... cylinders on mocap bodies, collide with nothing  group 1
     container, goal   cylinders on mocap bodies, collide with nothing             group 1
-    agent             capsule of radius AGENT_RADIUS, collides with walls/furniture only  group 3
+    agent             sphere of radius AGENT_RADIUS, collides with walls/furniture only  group 3
 
 Target slot ``i`` always has colour ``objects.TARGET_PALETTE[i]``. Objects live on mocap bodies, so their
 positions are per-world *state* (``data.mocap_pos``, rows in the order of `OBJECT_NAMES`); an object that
@@ -24,9 +24,10 @@ horizontal fov of 90° for square images).
 
 Collision: wall/furniture geoms have contype 0, conaffinity 1; the agent has contype 1, conaffinity 0;
 everything else 0/0. Walls and furniture share the world body, so the only candidate pairs are agent x
-slot. The capsule/box pair is one MJX collides (`capsule_convex`; MJX has no cylinder/box function).
-The agent capsule's straight part spans z in [AGENT_Z_LOW, AGENT_Z_HIGH], below the lowest furniture top,
-so its contact test against any obstacle is the planar disc-box test of radius `AGENT_RADIUS`.
+slot. The agent's collision geom is a sphere of radius `AGENT_RADIUS` centred `AGENT_Z` above the floor, below
+the lowest furniture top: every obstacle box spans that height, so the sphere-box distance is exactly the
+planar disc-box distance, and MJX's sphere/box test is exact (its capsule/box test misses some contacts
+at box corners; MJX has no cylinder/box test).
 
 Rendering: every geom has a material with no specular and no reflectance; the headlight follows
 `render.camera` (ambient LIGHT_AMBIENT, diffuse LIGHT_DIFFUSE, specular 0); there are no other lights,
@@ -55,9 +56,8 @@ PARK_Z = -50.0
 PARK_SIZE = 1e-3
 #: Half-extent of the floor and ceiling planes (metres): covers every apartment of every family.
 PLANE_HALF_SIZE = 200.0
-#: The agent capsule's straight part spans these heights (metres); its lowest point is 0.1 m up.
-AGENT_Z_LOW = 0.3
-AGENT_Z_HIGH = 1.5
+#: Height (metres) of the centre of the agent's collision sphere.
+AGENT_Z = 0.3
 #: Camera clip planes (metres).
 ZNEAR = 0.01
 ZFAR = 200.0
@@ -289,10 +289,10 @@ def build_spec(slots: SlotCounts) -> mujoco.MjSpec:
         j.type = jtype
         j.axis = list(axis)
     g = _static_geom(
-        agent, "agent", mujoco.mjtGeom.mjGEOM_CAPSULE, "agent", (0.3, 0.3, 0.35, 1.0), GROUP_AGENT
+        agent, "agent", mujoco.mjtGeom.mjGEOM_SPHERE, "agent", (0.3, 0.3, 0.35, 1.0), GROUP_AGENT
     )
-    g.size = [AGENT_RADIUS, (AGENT_Z_HIGH - AGENT_Z_LOW) / 2, 0.0]
-    g.pos = [0.0, 0.0, (AGENT_Z_HIGH + AGENT_Z_LOW) / 2]
+    g.size = [AGENT_RADIUS, 0.0, 0.0]
+    g.pos = [0.0, 0.0, AGENT_Z]
     g.contype = 1
     cam = agent.add_camera()
     cam.name = CAMERA_NAME
