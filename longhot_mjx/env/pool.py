@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import dataclasses
+import multiprocessing
 from collections.abc import Sequence
 from typing import Any
 
@@ -178,7 +179,8 @@ def build_pool(
         slots = SlotCounts(max(s.walls for s in all_slots), max(s.furniture for s in all_slots))
     n = len(episodes)
     if workers > 1:
-        with cf.ProcessPoolExecutor(workers) as ex:
+        # spawn, not fork: the parent has JAX's threads running.
+        with cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as ex:
             parts = list(ex.map(_episode_arrays, episodes, [slots] * n, [cell_size] * n, chunksize=8))
     else:
         parts = [_episode_arrays(ep, slots, cell_size) for ep in episodes]
