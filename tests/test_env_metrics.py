@@ -62,7 +62,7 @@ def test_energy_grows_when_a_target_is_carried_away():
 
 
 def test_mean_ci95_wilson_and_normal():
-    r = mean_ci95([1, 1, 0, 1])
+    r = mean_ci95([1, 1, 0, 1], binary=True)
     assert r["mean"] == 0.75
     lo, hi = r["ci95"]
     # Wilson interval for 3/4 at 95%: (0.3006, 0.9544).
@@ -72,6 +72,9 @@ def test_mean_ci95_wilson_and_normal():
     assert r2["ci95"] == pytest.approx([0.4 - half, 0.4 + half])
     with pytest.raises(ValueError):
         mean_ci95([])
+    with pytest.raises(ValueError):
+        mean_ci95([0.5], binary=True)
+    assert mean_ci95([0.0, 0.0])["ci95"] == [0.0, 0.0]
     agg = aggregate(
         [{"success": 1, "progress": 1.0}, {"success": 0, "progress": 0.5}], ["success", "progress"]
     )

@@ -57,11 +57,15 @@ def episode_metrics(
     }
 
 
-def mean_ci95(values: Sequence[float]) -> dict[str, object]:
-    """Mean and a 95% confidence interval of per-episode values in [0, 1] or >= 0 (host).
+#: Metrics whose per-episode values are 0/1 outcomes (Wilson interval); the others are means of values.
+BINARY_METRICS = ("success",)
 
-    Success-like 0/1 values get the Wilson score interval; other values the normal interval of the mean
-    (t quantile 1.96), clipped to the values' range.
+
+def mean_ci95(values: Sequence[float], binary: bool = False) -> dict[str, object]:
+    """Mean and 95% confidence interval of per-episode values (host).
+
+    `binary` (0/1 outcomes such as success): the Wilson score interval. Otherwise the normal interval of the
+    mean (z = 1.96, sample standard deviation), clipped to [0, 1] where every value lies in [0, 1].
     """
     x = np.asarray(values, np.float64)
     n = len(x)
@@ -69,7 +73,9 @@ def mean_ci95(values: Sequence[float]) -> dict[str, object]:
         raise ValueError("no episodes to aggregate")
     m = float(x.mean())
     z = 1.959963984540054
-    if np.all((x == 0) | (x == 1)):
+    if binary:
+        if not np.all((x == 0) | (x == 1)):
+            raise ValueError("binary metric values must be 0 or 1")
         denom = 1 + z * z / n
         centre = (m + z * z / (2 * n)) / denom
         half = z * math.sqrt(m * (1 - m) / n + z * z / (4 * n * n)) / denom
@@ -80,11 +86,11 @@ def mean_ci95(values: Sequence[float]) -> dict[str, object]:
         lo, hi = m - half, m + half
     if x.min() >= 0.0:
         lo = max(lo, 0.0)
-    if x.max() <= 1.0:
+    if x.max() <= 1.0 and x.min() >= 0.0:
         hi = min(hi, 1.0)
     return {"mean": m, "ci95": [float(lo), float(hi)]}
 
 
 def aggregate(records: Sequence[Mapping[str, float]], names: Sequence[str] = METRIC_NAMES) -> dict[str, dict]:
     """{name: {"mean", "ci95"}} over per-episode records (host)."""
-    return {k: mean_ci95([float(r[k]) for r in records]) for k in names}
+    return {k: mean_ci95([float(r[k]) for r in records], binary=k in BINARY_METRICS) for k in names}

@@ -1,0 +1,81 @@
+"""`longhot evaluate`: run a method on episodes, write DIR/metrics.json, print the table (host-only)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+from longhot_mjx.commands.generate import _non_negative, _num_objects, _positive
+from longhot_mjx.scenes.levels import level_names
+from longhot_mjx.scenes.splits import SPLITS
+
+NAME = "evaluate"
+HELP = (
+    "Evaluate a method (and checkpoint) on Long-HOT episodes; writes DIR/metrics.json and prints the table."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from longhot_mjx.evaluation.methods import METHODS
+
+    parser.add_argument("--method", required=True, choices=sorted(METHODS), help="method to evaluate")
+    parser.add_argument("--checkpoint", default=None, help="checkpoint folder (learned methods)")
+    src = parser.add_mutually_exclusive_group(required=True)
+    src.add_argument("--episodes-file", default=None, help="a dataset file written by `longhot generate`")
+    src.add_argument("--split", choices=sorted(SPLITS), help="sample episodes of this split on the fly")
+    parser.add_argument("--level", choices=level_names(), default="default", help="task level (with --split)")
+    parser.add_argument("--episodes", type=_positive, default=100, help="number of episodes (with --split)")
+    parser.add_argument(
+        "--objects", type=_num_objects, default=4, help="targets per episode K (with --split)"
+    )
+    parser.add_argument(
+        "--seed", type=_non_negative, default=0, help="episode seed (with --split) and policy seed"
+    )
+    parser.add_argument(
+        "--early-termination", action="store_true", help="a PICKUP with nothing in range ends it"
+    )
+    parser.add_argument("--max-steps", type=_positive, default=2500, help="episode length T")
+    parser.add_argument("--batch", type=_positive, default=256, help="worlds stepped together")
+    parser.add_argument("--workers", type=_positive, default=2, help="host processes for episodes and fields")
+    parser.add_argument("--out", required=True, help="output folder for metrics.json")
+
+
+def run(args: argparse.Namespace) -> int:
+    from longhot_mjx.env.config import EnvConfig
+    from longhot_mjx.evaluation.evaluate import evaluate_episodes, format_table, write_json
+    from longhot_mjx.scenes.dataset import load_dataset
+    from longhot_mjx.scenes.episodes import sample_episodes
+
+    if args.episodes_file:
+        episodes = load_dataset(args.episodes_file, validate=True, workers=args.workers)
+        source = {"episodes_file": str(args.episodes_file)}
+    else:
+        episodes = sample_episodes(
+            args.split, args.level, args.episodes, args.objects, args.seed, args.workers
+        )
+        source = {
+            "split": args.split,
+            "level": args.level,
+            "episodes": args.episodes,
+            "objects": args.objects,
+            "seed": args.seed,
+        }
+    k = episodes[0].num_objects
+    config = EnvConfig(num_objects=k, max_steps=args.max_steps, early_termination=args.early_termination)
+    doc = evaluate_episodes(
+        args.method,
+        episodes,
+        config,
+        checkpoint=args.checkpoint,
+        batch_size=args.batch,
+        seed=args.seed,
+        workers=args.workers,
+        source=source,
+    )
+    doc["env_config"] = dataclasses.asdict(config)
+    out = Path(args.out) / "metrics.json"
+    write_json(out, doc)
+    print(format_table([doc]))
+    print(f"\n{doc['episodes']} episodes in {doc['seconds']:.1f} s on {doc['device']}; wrote {out}")
+    return 0

@@ -1,0 +1,156 @@
+"""Run a method on an episode set and report the paper's metrics (host loop around a jitted rollout).
+
+Episodes run in fixed-size batches of worlds (the last batch is padded with repeats that are dropped), each
+batch as one compiled `lax.while_loop` until every world is done, so the same program serves every batch.
+Evaluation is deterministic: the same episodes, method, checkpoint and seed give the same records.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from longhot_mjx import provenance
+from longhot_mjx.env.config import EnvConfig
+from longhot_mjx.env.metrics import METRIC_NAMES, aggregate
+from longhot_mjx.env.pool import EpisodePool, build_pool
+from longhot_mjx.env.transport import TransportEnv
+from longhot_mjx.env.wrappers import VmapWrapper
+from longhot_mjx.evaluation.methods import Policy, make_policy
+
+RECORD_KEYS = (*METRIC_NAMES, "g_pl", "steps")
+
+
+def rollout_batch(
+    env: VmapWrapper, policy: Policy, episodes: jnp.ndarray, key: jax.Array
+) -> dict[str, jnp.ndarray]:
+    """Run the worlds of pool episodes `episodes` (B,) to the end; the final metrics, each (B,)."""
+    batch = episodes.shape[0]
+    state = env.reset_to(episodes, key)
+
+    def cond(carry):
+        state, _, _ = carry
+        return ~jnp.all(state.pipeline_state.done)
+
+    def body(carry):
+        state, pcarry, key = carry
+        key, sub = jax.random.split(key)
+        action, pcarry = policy.act(state, pcarry, sub)
+        return env.step(state, action), pcarry, key
+
+    state, _, _ = jax.lax.while_loop(cond, body, (state, policy.init(batch), key))
+    return {k: state.metrics[k] for k in RECORD_KEYS}
+
+
+def evaluate_pool(
+    method: str,
+    pool: EpisodePool,
+    config: EnvConfig,
+    checkpoint: str | None = None,
+    batch_size: int = 256,
+    seed: int = 0,
+) -> list[dict[str, Any]]:
+    """Per-episode records of `method` on every episode of `pool`."""
+    policy = make_policy(method, pool, config, checkpoint)
+    config = dataclasses.replace(config, **policy.env_overrides)
+    env = VmapWrapper(TransportEnv(pool, config))
+    batch = min(batch_size, pool.size)
+    run = jax.jit(lambda eps, key: rollout_batch(env, policy, eps, key))
+    records: list[dict[str, Any]] = []
+    key = jax.random.PRNGKey(seed)
+    for start in range(0, pool.size, batch):
+        idx = np.arange(start, start + batch) % pool.size
+        key, sub = jax.random.split(key)
+        out = jax.device_get(run(jnp.asarray(idx, jnp.int32), sub))
+        for j, ep in enumerate(idx[: min(batch, pool.size - start)]):
+            rec: dict[str, Any] = {"episode_id": pool.episode_ids[ep], "scene_id": pool.scene_ids[ep]}
+            rec.update({k: float(out[k][j]) for k in RECORD_KEYS})
+            rec["g_ref"] = float(pool.g_ref[ep])
+            records.append(rec)
+    return records
+
+
+def summarize(
+    method: str,
+    records: Sequence[dict[str, Any]],
+    config: EnvConfig,
+    *,
+    checkpoint: str | None = None,
+    source: dict[str, Any] | None = None,
+    seconds: float | None = None,
+) -> dict[str, Any]:
+    """The metrics.json document: aggregate metrics with 95% CIs, provenance and per-episode records."""
+    doc: dict[str, Any] = {
+        "method": method,
+        "checkpoint": checkpoint,
+        "episodes": len(records),
+        "commit": provenance.commit(),
+        "device": provenance.device(),
+        "source": source or {},
+        "env_config": dataclasses.asdict(config),
+    }
+    doc.update(aggregate(records))
+    if seconds is not None:
+        doc["seconds"] = round(seconds, 2)
+    doc["records"] = list(records)
+    return doc
+
+
+def write_json(path: Path, doc: dict[str, Any]) -> None:
+    """Write JSON atomically (temp file in the same folder, then rename)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(doc, f, indent=1)
+            f.write("\n")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def format_table(docs: Sequence[dict[str, Any]]) -> str:
+    """A paper-style table: mean and [95% CI] per metric; percentages except Energy (a ratio)."""
+    names = ("Success", "Progress", "SPL", "PPL", "Energy", "Picked")
+    width = 21
+    header = f"{'Method':<22}{'N':>6}  " + "".join(f"{n:>{width}}" for n in names)
+    lines = [header, "-" * len(header)]
+    for d in docs:
+        cells = []
+        for k in METRIC_NAMES:
+            m, (lo, hi) = d[k]["mean"], d[k]["ci95"]
+            scale, fmt = (1.0, ".2f") if k == "energy" else (100.0, ".1f")
+            cells.append(f"{scale * m:{fmt}} [{scale * lo:{fmt}},{scale * hi:{fmt}}]")
+        lines.append(f"{d['method']:<22}{d['episodes']:>6}  " + "".join(f"{c:>{width}}" for c in cells))
+    return "\n".join(lines)
+
+
+def evaluate_episodes(
+    method: str,
+    episodes: Sequence[Any],
+    config: EnvConfig,
+    *,
+    checkpoint: str | None = None,
+    batch_size: int = 256,
+    seed: int = 0,
+    workers: int = 1,
+    source: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Build the pool of `episodes`, evaluate `method` on it and return the metrics document."""
+    t0 = time.perf_counter()
+    pool = build_pool(episodes, workers=workers)
+    records = evaluate_pool(method, pool, config, checkpoint=checkpoint, batch_size=batch_size, seed=seed)
+    return summarize(
+        method, records, config, checkpoint=checkpoint, source=source, seconds=time.perf_counter() - t0
+    )
