@@ -345,7 +345,7 @@ def random_scene(rng: np.random.Generator) -> raycast.RenderScene:
     return make_scene(boxes, cyl)
 
 
-@pytest.mark.parametrize("layers", [N_BOX + raycast.NUM_CYLINDERS, raycast.DEFAULT_LAYERS])
+@pytest.mark.parametrize("layers", [raycast.MAX_LAYERS, raycast.DEFAULT_LAYERS])
 def test_matches_per_pixel_reference(layers):
     """Random rooms with overlapping and floating boxes and cylinders, against `reference_render`."""
     rng = np.random.default_rng(7)
@@ -372,7 +372,7 @@ def test_matches_per_pixel_reference(layers):
 def test_default_layers_exact_on_generated_apartments():
     """On real apartments no column needs more than the default layers, so the default is exact."""
     rng = np.random.default_rng(0)
-    fn_all = jax.jit(jax.vmap(lambda s, p: raycast.render(s, p, CFG, layers=64 + raycast.NUM_CYLINDERS)))
+    fn_all = jax.jit(jax.vmap(lambda s, p: raycast.render(s, p, CFG, layers=raycast.MAX_LAYERS)))
     fn_def = raycast.batch_renderer(CFG)
     count = jax.jit(jax.vmap(lambda s, p: raycast.column_candidates(s, p, CFG)))
     scenes, poses = [], []
@@ -485,3 +485,10 @@ def test_scene_from_plan_layout_and_errors():
         raycast.scene_from_plan(plan, 12, np.zeros((3, 2)))
     with pytest.raises(ValueError, match="cyl_visible"):
         raycast.scene_from_plan(plan, 12, xy, np.ones(4, bool))
+
+
+def test_layers_out_of_range_is_an_error():
+    with pytest.raises(ValueError, match="layers must be in"):
+        raycast.render(make_scene(), jnp.zeros(3), CFG, layers=raycast.MAX_LAYERS + 1)
+    with pytest.raises(ValueError, match="layers must be in"):
+        raycast.render(make_scene(), jnp.zeros(3), CFG, layers=0)

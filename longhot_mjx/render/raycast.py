@@ -49,11 +49,14 @@ from longhot_mjx.scenes.floorplan import FloorPlan
 NUM_CYLINDERS = objects.K_MAX + 2
 CONTAINER_SLOT = objects.K_MAX
 GOAL_SLOT = objects.K_MAX + 1
-#: Default number of non-wall objects tested per column.
+#: Default and largest number of non-wall objects tested per column.
 DEFAULT_LAYERS = 8
+MAX_LAYERS = 15
 
-_BIG = 1e30  # stands in for 1/0 in slab tests (finite, so no inf * 0 = NaN)
-_TINY = 1e-30
+_BACKGROUND = 15  # layer id of the wall / floor / ceiling in a packed word (see `_pack`)
+_TINY = 1e-30  # smallest |x| `_safe_inv` divides by (keeps 1/0 finite, so no inf * 0 = NaN)
+if len(objects.CLASS_NAMES) > 8:
+    raise ImportError("the ray caster packs classes into 3 bits; objects.CLASS_NAMES has more than 8")
 
 
 class SceneCapacityError(LongHotError):
@@ -181,22 +184,29 @@ def _safe_inv(x: jax.Array) -> jax.Array:
     return 1.0 / jnp.where(jnp.abs(x) < _TINY, jnp.where(x < 0, -_TINY, _TINY), x)
 
 
-def _pack(rgb: jax.Array, cls: jax.Array | int) -> jax.Array:
-    """uint32 word ``r | g << 8 | b << 16 | class << 24`` of colours float ``(..., 3)`` in [0, 1]."""
+def _pack(rgb: jax.Array, cls: jax.Array | int, layer: jax.Array | int, side: jax.Array | bool) -> jax.Array:
+    """The uint32 word of a surface: what a pixel shows and which layer and face it came from.
+
+    Bits 0-23 hold the shaded colour (``r | g << 8 | b << 16``, from float ``(..., 3)`` in [0, 1]), bits
+    24-26 the class, bit 27 whether a side face was hit and bits 28-31 the layer (`_BACKGROUND` for the
+    wall, floor or ceiling), so the per-pixel selection moves one value instead of six.
+    """
     q = jnp.round(jnp.clip(rgb, 0.0, 1.0) * 255.0).astype(jnp.uint32)
-    c = jnp.asarray(cls).astype(jnp.uint32) & 255
-    return q[..., 0] | (q[..., 1] << 8) | (q[..., 2] << 16) | (c << 24)
+    c = jnp.asarray(cls).astype(jnp.uint32) & 7
+    tag = (jnp.asarray(side).astype(jnp.uint32) << 27) | (jnp.asarray(layer).astype(jnp.uint32) << 28)
+    return q[..., 0] | (q[..., 1] << 8) | (q[..., 2] << 16) | (c << 24) | tag
 
 
-def _unpack(word: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Inverse of `_pack`: rgb uint8 ``(..., 3)`` and class int8 ``(...)``.
+def _unpack(word: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+    """Inverse of `_pack`: rgb uint8 ``(..., 3)``, class int8, layer int32 and side bool ``(...)``.
 
     The channels come from one broadcast of `word`, which keeps XLA from re-evaluating `word`'s producer
     once per channel (see `_keep`).
     """
     shifts = jnp.asarray([0, 8, 16], jnp.uint32)
     rgb = ((word[..., None] >> shifts) & 255).astype(jnp.uint8)
-    return rgb, (word >> 24).astype(jnp.int8)
+    cls = ((word >> 24) & 7).astype(jnp.int8)
+    return rgb, cls, (word >> 28).astype(jnp.int32), ((word >> 27) & 1) == 1
 
 
 def _opaque_one(pose: jax.Array) -> jax.Array:
@@ -322,6 +332,7 @@ class _Layers(NamedTuple):
     back_t: jax.Array  # float32 (H, W) depth of the background (nearest wall, floor or ceiling)
     back_word: jax.Array  # uint32 (H, W) word of the background
     inv_v: jax.Array  # float32 (H,) 1 / upward slope of each row
+    one: jax.Array  # int32 () an opaque 1 (see `_keep`)
 
 
 def _prepare(
@@ -334,50 +345,60 @@ def _prepare(
     ceiling_height: float,
 ) -> _Layers:
     """Column stage: object intervals per column, nearest wall, the `layers` nearest other objects."""
+    if not 1 <= int(layers) <= MAX_LAYERS:
+        raise ValueError(f"layers must be in [1, {MAX_LAYERS}], got {layers}")
     h_cam = float(config.camera_height)
     u_np, v_np = pixel_slopes(config)
     u, v = jnp.asarray(u_np), jnp.asarray(v_np)
     pose = jnp.asarray(pose, jnp.float32)
+    one = _opaque_one(pose)
 
     col = _column_hits(scene, pose, u, cyl_radius, cyl_height)
     t_wall, wall_idx, _, key = _split_walls(col, ceiling_height)
     k = min(int(layers), key.shape[1])
     neg_key, idx = jax.lax.top_k(-key, k)  # (W, k), nearest first
-    # Colour and class of each surface packed into one uint32 word (see `_pack`), so the per-pixel
-    # selection moves one value instead of four.
     cand_rgb = col["rgb"][idx]  # (W, k, 3)
     cand_cls = col["cls"][idx]  # (W, k)
     cand_shade = jnp.take_along_axis(col["shade"], idx, axis=1)
+    layer = jnp.arange(k, dtype=jnp.int32)[None, :]
 
     # Background per pixel: nearest of the column's wall, the floor and the ceiling.
     inv_v = _safe_inv(v)  # (H,)
     t_floor = jnp.where(v < 0, -h_cam * inv_v, jnp.inf)
     t_ceil = jnp.where(v > 0, (ceiling_height - h_cam) * inv_v, jnp.inf)
     t_plane = jnp.minimum(t_floor, t_ceil)  # (H,)
-    floor_word = _pack(jnp.asarray(objects.FLOOR_RGB, jnp.float32) * LIGHT_AMBIENT, objects.CLASS_FLOOR)
-    ceil_word = _pack(jnp.asarray(objects.CEILING_RGB, jnp.float32) * LIGHT_AMBIENT, objects.CLASS_CEILING)
-    plane_word = jnp.where(v < 0, floor_word, ceil_word)
-    plane_word = jnp.where(jnp.isfinite(t_plane), plane_word, _pack(jnp.zeros(3), objects.CLASS_NONE))
+    floor_rgb = jnp.asarray(objects.FLOOR_RGB, jnp.float32) * LIGHT_AMBIENT
+    ceil_rgb = jnp.asarray(objects.CEILING_RGB, jnp.float32) * LIGHT_AMBIENT
+    plane_rgb = jnp.where((v < 0)[:, None], floor_rgb, ceil_rgb)
+    plane_cls = jnp.where(v < 0, objects.CLASS_FLOOR, objects.CLASS_CEILING)
+    hits_plane = jnp.isfinite(t_plane)
+    plane_word = _pack(
+        jnp.where(hits_plane[:, None], plane_rgb, 0.0),
+        jnp.where(hits_plane, plane_cls, objects.CLASS_NONE),
+        _BACKGROUND,
+        False,
+    )  # (H,)
     wall_shade = jnp.take_along_axis(col["shade"], wall_idx[:, None], axis=1)
-    wall_word = _pack(col["rgb"][wall_idx] * wall_shade, col["cls"][wall_idx])  # (W,)
+    wall_word = _pack(col["rgb"][wall_idx] * wall_shade, col["cls"][wall_idx], _BACKGROUND, True)  # (W,)
     wall_first = t_wall[None, :] < t_plane[:, None]  # (H, W)
 
-    # Layers are laid out (k, W) so the pixel loop reads contiguous rows.
+    # Layers are laid out (k, W) so the pixel loop reads contiguous rows, and computed once (`_keep`).
     return _Layers(
-        a=-neg_key.T,
-        b=jnp.take_along_axis(col["b"], idx, axis=1).T,
-        zlo=col["zmin"][idx].T - h_cam,
-        zhi=col["zmax"][idx].T - h_cam,
-        side=_pack(cand_rgb * cand_shade[..., None], cand_cls).T,
-        flat=_pack(cand_rgb * LIGHT_AMBIENT, cand_cls).T,
+        a=_keep(-neg_key.T, one),
+        b=_keep(jnp.take_along_axis(col["b"], idx, axis=1).T, one),
+        zlo=_keep(col["zmin"][idx].T - h_cam, one),
+        zhi=_keep(col["zmax"][idx].T - h_cam, one),
+        side=_keep(_pack(cand_rgb * cand_shade[..., None], cand_cls, layer, True).T, one),
+        flat=_keep(_pack(cand_rgb * LIGHT_AMBIENT, cand_cls, layer, False).T, one),
         back_t=jnp.where(wall_first, t_wall[None, :], t_plane[:, None]),
         back_word=jnp.where(wall_first, wall_word[None, :], plane_word[:, None]),
         inv_v=inv_v,
+        one=one,
     )
 
 
 def _layer_hit(lay: _Layers, j: int) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """Vertical test of layer `j` at every pixel: depth float32 (H, W) (inf: miss), side hit bool (H, W)."""
+    """Vertical test of layer `j` at every pixel: entry depth float32, hit bool, side hit bool (H, W)."""
     iv = lay.inv_v[:, None]
     tz1 = lay.zlo[j][None, :] * iv
     tz2 = lay.zhi[j][None, :] * iv
@@ -390,15 +411,33 @@ def _layer_hit(lay: _Layers, j: int) -> tuple[jax.Array, jax.Array, jax.Array]:
     return t_in, hit, a >= lo
 
 
-def _pixels(lay: _Layers) -> tuple[jax.Array, jax.Array]:
-    """Pixel stage: nearest surface per pixel. Returns depth float32 (H, W) and word uint32 (H, W)."""
+def _pixels(lay: _Layers) -> jax.Array:
+    """Pixel stage: the word uint32 (H, W) of the nearest surface at every pixel."""
     best_t, best_word = lay.back_t, lay.back_word
     for j in range(lay.a.shape[0]):
         t, hit, side = _layer_hit(lay, j)
         better = hit & (t < best_t)
         best_t = jnp.where(better, t, best_t)
         best_word = jnp.where(better, jnp.where(side, lay.side[j][None, :], lay.flat[j][None, :]), best_word)
-    return best_t, best_word
+    # Only the word leaves the loop: depth is recomputed from it (`_depth`), cheaper than a second output,
+    # which XLA would compute in a second copy of the loop.
+    return _keep(best_word, lay.one)
+
+
+def _depth(lay: _Layers, layer: jax.Array, side: jax.Array) -> jax.Array:
+    """Depth float32 (H, W) of the surfaces named by `layer` and `side` (as `_pixels` found them).
+
+    A side hit is at the layer's entry distance, a top or bottom hit where the row's ray crosses that
+    face's height: the same float operations as in `_layer_hit`, so the values are identical.
+    """
+    a, zlo, zhi = lay.back_t, jnp.zeros_like(lay.back_t), jnp.zeros_like(lay.back_t)
+    for j in range(lay.a.shape[0]):
+        this = layer == j
+        a = jnp.where(this, lay.a[j][None, :], a)
+        zlo = jnp.where(this, lay.zlo[j][None, :], zlo)
+        zhi = jnp.where(this, lay.zhi[j][None, :], zhi)
+    iv = lay.inv_v[:, None]
+    return jnp.where((layer == _BACKGROUND) | side, a, jnp.minimum(zlo * iv, zhi * iv))
 
 
 def render(
@@ -417,16 +456,15 @@ def render(
       scene: the world (`RenderScene`, unbatched).
       pose: float ``(3,)`` agent ``(x, y, yaw)``; the camera is at ``(x, y, config.camera_height)``.
       config: camera resolution and optics (static).
-      layers: non-wall objects tested per column, nearest first (static; see `column_candidates`).
+      layers: non-wall objects tested per column, nearest first, 1 to `MAX_LAYERS` (static; see
+        `column_candidates`).
       cyl_radius, cyl_height, ceiling_height: scene constants (static).
     Returns:
       rgb uint8 ``(H, W, 3)``, planar depth float32 ``(H, W)`` in ``[0, max_depth]``, classes int8 ``(H, W)``.
     """
     lay = _prepare(scene, pose, config, layers, cyl_radius, cyl_height, ceiling_height)
-    one = _opaque_one(jnp.asarray(pose))
-    best_t, best_word = (_keep(x, one) for x in _pixels(lay))
-    rgb, cls = _unpack(best_word)
-    depth = jnp.minimum(best_t, config.max_depth).astype(jnp.float32)
+    rgb, cls, layer, side = _unpack(_pixels(lay))
+    depth = jnp.minimum(_depth(lay, layer, side), config.max_depth).astype(jnp.float32)
     return rgb, depth, cls
 
 
