@@ -21,7 +21,7 @@ import tempfile
 import time
 
 from longhot_mjx.scenes.dataset import dataset_path, load_dataset, meta_for, save_dataset
-from longhot_mjx.scenes.episodes import sample_episodes
+from longhot_mjx.scenes.episodes import sample_episodes, shutdown_workers
 
 GOAL_S = 60.0
 
@@ -58,7 +58,7 @@ def commit() -> str:
 
 
 def cpu_seconds() -> float:
-    """User + system CPU seconds of this process and its finished children."""
+    """User + system CPU seconds of this process and its reaped children."""
     me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
@@ -72,7 +72,9 @@ def run_case(split: str, level: str, episodes: int, objects: int, seed: int, wor
         path = save_dataset(dataset_path(tmp, split), eps, meta_for(eps, split, level, objects, seed))
         t1 = time.perf_counter()
         loaded = load_dataset(path, validate=True, workers=workers)
-        c2, t2 = cpu_seconds(), time.perf_counter()
+        t2 = time.perf_counter()
+        shutdown_workers()  # the worker processes' CPU time counts once they are reaped
+        c2 = cpu_seconds()
         size = path.stat().st_size
     assert len(loaded) == episodes
     g_ref = sorted(ep.g_ref for ep in eps)

@@ -26,6 +26,7 @@ can be regenerated alone (`sample_episode`). Positions are rounded to a millimet
 
 from __future__ import annotations
 
+import atexit
 import collections
 import dataclasses
 import functools
@@ -63,10 +64,12 @@ POSITION_DECIMALS = 3
 YAW_DECIMALS = 6
 #: Extra band (m) over a triangle-inequality bound when a field is narrowed to it.
 BAND_SLACK = 0.5
+#: A first guess of geodesic / planar distance when narrowing a G_ref field (a wrong guess costs a retry).
+TORTUOSITY = 1.5
 #: Cells of margin around a narrow-band field's window.
 WINDOW_MARGIN = 3
 #: Cache size (fields) of one scene's `GeodesicCache`.
-FIELDS_PER_SCENE = 48
+FIELDS_PER_SCENE = 16
 
 _TWO_PI = 2 * math.pi
 _ID_RE = re.compile(r"^(?P<split>[a-z]+)-(?P<level>[a-z]+)-k(?P<k>\d+)-s(?P<seed>\d+)-(?P<index>\d{6,})$")
@@ -323,6 +326,23 @@ def _pair_distances(
     return d
 
 
+def _planar(a: np.ndarray, b: np.ndarray) -> float:
+    return float(math.hypot(a[0] - b[0], a[1] - b[1]))
+
+
+def _bands(planar: float, bound: float, narrow: bool) -> list[float | None]:
+    """Bands to try in turn for a distance of planar length `planar` known to be at most `bound`.
+
+    First `TORTUOSITY` times the planar distance plus a metre, then `bound`, then the whole grid (which
+    only matters if `bound` was wrong, e.g. an unreachable point); all rounded up to 0.1 m so the keys
+    are stable. Without `narrow`, the whole grid only.
+    """
+    if not narrow or not math.isfinite(bound):
+        return [None]
+    guess, bound = math.ceil((TORTUOSITY * planar + 1.0) * 10) / 10, math.ceil(bound * 10) / 10
+    return ([guess] if guess < bound else []) + [bound, None]
+
+
 def compute_g_ref(
     grid_or_cache: OccupancyGrid | GeodesicCache,
     start: np.ndarray,
@@ -334,8 +354,8 @@ def compute_g_ref(
     """G_ref (SPEC §6) and its visiting order.
 
     start -> container -> repeatedly the geodesically closest remaining target (ties: lowest index) ->
-    goal, summing geodesic distances. `level` only narrows the fields computed (a speed-up; the result
-    does not depend on it).
+    goal, summing geodesic distances. `level` only narrows the fields computed (a speed-up: the result
+    agrees with whole-grid fields to the fast-marching accuracy, about a centimetre).
 
     Args:
       start, container, goal: float ``(2,)``; targets: float ``(K, 2)``.
@@ -351,13 +371,16 @@ def compute_g_ref(
     to_goal = cache.distance(goal, np.vstack([start, container, targets]), goal_band)
     if not np.all(np.isfinite(to_goal)):
         to_goal = cache.distance(goal, np.vstack([start, container, targets]), None)
-    # By the triangle inequality through the goal, the start and the nearest target lie within this band of
-    # the container; the slack covers the fast-marching error.
+    # By the triangle inequality through the goal, the start and the nearest target lie within `bound` of
+    # the container (the slack covers the fast-marching error); most often they are within a small multiple
+    # of their planar distance, so that narrower band is tried first.
     bound = to_goal[1] + max(to_goal[0], to_goal[2:].min()) + BAND_SLACK
-    container_band = math.ceil(bound * 10) / 10 if level and math.isfinite(bound) else None
-    from_container = cache.distance(container, np.vstack([start, targets]), container_band)
-    if not np.isfinite(from_container[0]) or not np.any(np.isfinite(from_container[1:])):
-        from_container = cache.distance(container, np.vstack([start, targets]), None)
+    planar = max(_planar(container, start), min(_planar(container, t) for t in targets))
+    from_container = np.full(1 + len(targets), np.inf)
+    for band in _bands(planar, bound, level is not None):
+        from_container = cache.distance(container, np.vstack([start, targets]), band)
+        if np.isfinite(from_container[0]) and np.any(np.isfinite(from_container[1:])):
+            break
     pairs = _pair_distances(cache, targets, target_band)
     total = float(from_container[0])
     if not math.isfinite(total):
@@ -368,13 +391,14 @@ def compute_g_ref(
         cand = from_container[1:][remaining] if not order else pairs[order[-1], remaining]
         if order and not np.any(np.isfinite(cand)):
             # Every remaining target is beyond the pair band: read them from the previous target's own
-            # field, narrowed to the bound through the goal.
+            # field, narrowed as for the container.
             prev = order[-1]
             bound = to_goal[2 + prev] + to_goal[2:][remaining].min() + BAND_SLACK
-            band = math.ceil(bound * 10) / 10 if level and math.isfinite(bound) else None
-            cand = cache.distance(targets[prev], targets[remaining], band)
-            if not np.any(np.isfinite(cand)):
-                cand = cache.distance(targets[prev], targets[remaining], None)
+            planar = min(_planar(targets[prev], targets[j]) for j in remaining)
+            for band in _bands(planar, bound, level is not None):
+                cand = cache.distance(targets[prev], targets[remaining], band)
+                if np.any(np.isfinite(cand)):
+                    break
         if not np.any(np.isfinite(cand)):
             raise EpisodeError("G_ref: a target is unreachable")
         best = int(np.argmin(cand))
@@ -496,7 +520,7 @@ def _check_args(split: str, level: str, num_objects: int, seed: int) -> TaskLeve
     return lvl
 
 
-@functools.lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=4)
 def scene_cache(family: str, seed: int) -> GeodesicCache:
     """The `GeodesicCache` of one scene, built once per process (a few scenes are kept)."""
     return GeodesicCache(load_grid(family, int(seed)))
@@ -616,6 +640,27 @@ def scene_chunks(keys: Sequence[Any], workers: int) -> list[list[int]]:
     return sorted(chunks, key=lambda c: (-len(c), c[0]))
 
 
+_POOLS: dict[int, Any] = {}
+
+
+def shutdown_workers() -> None:
+    """Stop the worker processes kept by `run_chunks` (also done at interpreter exit)."""
+    while _POOLS:
+        _, pool = _POOLS.popitem()
+        pool.terminate()
+        pool.join()
+
+
+def _worker_pool(workers: int) -> Any:
+    """A pool of `workers` spawned processes, kept between calls (their scene caches stay warm)."""
+    pool = _POOLS.get(workers)
+    if pool is None:
+        if not _POOLS:
+            atexit.register(shutdown_workers)
+        pool = _POOLS[workers] = multiprocessing.get_context("spawn").Pool(workers)
+    return pool
+
+
 def run_chunks(
     fn: Callable[[Any], list[Any]],
     tasks: Sequence[Any],
@@ -623,7 +668,10 @@ def run_chunks(
     workers: int,
     progress: Callable[[int], None] | None,
 ) -> list[list[Any]]:
-    """``[fn(t) for t in tasks]``, in `workers` spawned processes when > 1; `progress(size)` per task done."""
+    """``[fn(t) for t in tasks]``, in `workers` processes when > 1; `progress(size)` as each task is done.
+
+    `fn` must be a module-level function. Errors are re-raised here, the first in task order.
+    """
     results: list[list[Any] | None] = [None] * len(tasks)
     if workers <= 1 or len(tasks) <= 1:
         for i, task in enumerate(tasks):
@@ -631,14 +679,19 @@ def run_chunks(
             if progress:
                 progress(sizes[i])
         return results  # type: ignore[return-value]
-    ctx = multiprocessing.get_context("spawn")
-    with ctx.Pool(min(workers, len(tasks))) as pool:
-        pending = {i: pool.apply_async(fn, (task,)) for i, task in enumerate(tasks)}
-        # Collect in submission order (largest first); every result is waited for, errors re-raised here.
-        for i, res in pending.items():
+    pool = _worker_pool(workers)
+    pending = [pool.apply_async(fn, (task,)) for task in tasks]
+    try:
+        for i, res in enumerate(pending):
             results[i] = res.get()
             if progress:
                 progress(sizes[i])
+    except BaseException:
+        # Do not leave the other tasks running: drop this pool (a later call starts a fresh one).
+        _POOLS.pop(workers, None)
+        pool.terminate()
+        pool.join()
+        raise
     return results  # type: ignore[return-value]
 
 
