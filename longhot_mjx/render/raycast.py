@@ -333,6 +333,7 @@ class _Layers(NamedTuple):
     back_word: jax.Array  # uint32 (H, W) word of the background
     inv_v: jax.Array  # float32 (H,) 1 / upward slope of each row
     one: jax.Array  # int32 () an opaque 1 (see `_keep`)
+    n_up: int  # rows 0 .. n_up - 1 have v >= 0 (1 / v > 0), the others v < 0 (static)
 
 
 def _prepare(
@@ -394,41 +395,45 @@ def _prepare(
         back_word=jnp.where(wall_first, wall_word[None, :], plane_word[:, None]),
         inv_v=inv_v,
         one=one,
+        n_up=int(np.sum(v_np >= 0)),
     )
 
 
-def _layer_hit(lay: _Layers, j: int) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """Vertical test of layer `j` at every pixel: entry depth float32, hit bool, side hit bool (H, W)."""
-    iv = lay.inv_v[:, None]
-    tz1 = lay.zlo[j][None, :] * iv
-    tz2 = lay.zhi[j][None, :] * iv
-    lo = jnp.minimum(tz1, tz2)
-    a = lay.a[j][None, :]
-    t_in = jnp.maximum(a, lo)
-    t_out = jnp.minimum(lay.b[j][None, :], jnp.maximum(tz1, tz2))
-    hit = (t_in <= t_out) & (t_in > 0)
-    # Entered through the side (lit by the headlight), else through the top or bottom (ambient only).
-    return t_in, hit, a >= lo
-
-
 def _pixels(lay: _Layers) -> jax.Array:
-    """Pixel stage: the word uint32 (H, W) of the nearest surface at every pixel."""
-    best_t, best_word = lay.back_t, lay.back_word
-    for j in range(lay.a.shape[0]):
-        t, hit, side = _layer_hit(lay, j)
-        better = hit & (t < best_t)
-        best_t = jnp.where(better, t, best_t)
-        best_word = jnp.where(better, jnp.where(side, lay.side[j][None, :], lay.flat[j][None, :]), best_word)
+    """Pixel stage: the word uint32 (H, W) of the nearest surface at every pixel.
+
+    Rows looking up (v >= 0) and down (v < 0) are done apart: the sign of 1/v says which of an object's
+    bottom and top bounds the ray's height interval first, which spares a min and a max per test.
+    """
+    blocks = []
+    n_up = lay.n_up
+    for rows, up in ((slice(0, n_up), True), (slice(n_up, lay.inv_v.shape[0]), False)):
+        iv = lay.inv_v[rows][:, None]
+        if iv.shape[0] == 0:
+            continue
+        best_t, best_word = lay.back_t[rows], lay.back_word[rows]
+        for j in range(lay.a.shape[0]):
+            # Heights relative to the camera -> ray parameters where the ray crosses them.
+            lo = (lay.zlo[j] if up else lay.zhi[j])[None, :] * iv
+            hi = (lay.zhi[j] if up else lay.zlo[j])[None, :] * iv
+            a = lay.a[j][None, :]
+            t_in = jnp.maximum(a, lo)
+            better = (t_in <= jnp.minimum(lay.b[j][None, :], hi)) & (t_in > 0) & (t_in < best_t)
+            # Entered through the side (lit by the headlight), else through the top or bottom (ambient only).
+            word = jnp.where(a >= lo, lay.side[j][None, :], lay.flat[j][None, :])
+            best_t = jnp.where(better, t_in, best_t)
+            best_word = jnp.where(better, word, best_word)
+        blocks.append(best_word)
     # Only the word leaves the loop: depth is recomputed from it (`_depth`), cheaper than a second output,
     # which XLA would compute in a second copy of the loop.
-    return _keep(best_word, lay.one)
+    return _keep(jnp.concatenate(blocks, axis=0), lay.one)
 
 
 def _depth(lay: _Layers, layer: jax.Array, side: jax.Array) -> jax.Array:
     """Depth float32 (H, W) of the surfaces named by `layer` and `side` (as `_pixels` found them).
 
     A side hit is at the layer's entry distance, a top or bottom hit where the row's ray crosses that
-    face's height: the same float operations as in `_layer_hit`, so the values are identical.
+    face's height: the same float operations as in `_pixels`, so the values are identical.
     """
     a, zlo, zhi = lay.back_t, jnp.zeros_like(lay.back_t), jnp.zeros_like(lay.back_t)
     for j in range(lay.a.shape[0]):
