@@ -21,9 +21,11 @@ import numpy as np
 
 from longhot_mjx.render import raycast
 from longhot_mjx.render.camera import CameraConfig
+from longhot_mjx.scenes.mjcf import slots_for
 from longhot_mjx.scenes.splits import SPLITS, load_grid, load_plan
 
-MAX_BOXES = 96
+#: Box slots of a world: those of the standard-family MuJoCo template (walls + furniture).
+MAX_BOXES = slots_for("standard").boxes
 
 
 def cpu_model() -> str:

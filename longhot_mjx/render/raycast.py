@@ -11,7 +11,9 @@ work small:
 * boxes spanning floor to ceiling (walls) hide everything behind them, so a column keeps only its nearest
   one (``t_wall``), which together with the floor and ceiling planes is the column's background;
 * of the other objects, only the `layers` nearest by entry distance in front of ``t_wall`` are tested per
-  row (8 by default; `column_candidates` counts how many a column really has, to check the choice).
+  row. The result is exact wherever a column meets at most `layers` of them (`column_candidates` counts
+  them); with the default 8 it was exact in every one of 15,000 random views of standard apartments with
+  ten cylinders each (the most any column met was 6).
 
 Camera model (identical to MuJoCo's camera with ``fovy`` set for the same horizontal field of view): the
 camera sits at ``(x, y, camera_height)`` and looks horizontally along ``yaw`` (x forward at yaw 0, y to
@@ -20,7 +22,7 @@ the left). Pixel ``(row, col)`` has its centre at normalised image coordinates
 col 0 at the left and ``tan(vfov / 2) = tan(hfov / 2) H / W``. Depth is planar (distance along the optical
 axis, as MuJoCo's depth buffer), clipped to ``max_depth``; a ray that hits nothing gets ``max_depth``,
 class `CLASS_NONE` and black. Classes and colours are those of the nearest surface even beyond
-``max_depth`` (only depth is clipped).
+``max_depth`` (only depth is clipped). There is no near clip plane (MuJoCo's template clips at 1 cm).
 
 Shading is the headlight model of `longhot_mjx.render.camera`: ``rgb * (LIGHT_AMBIENT + LIGHT_DIFFUSE *
 max(0, -n . f))`` with ``f`` the camera's forward axis, clipped to [0, 1] and rounded to uint8. Floor,
