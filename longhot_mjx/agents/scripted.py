@@ -14,7 +14,7 @@ import jax.numpy as jnp
 
 from longhot_mjx.env.collision import analytic_collides
 from longhot_mjx.env.config import DROP, FORWARD, PICKUP, TURN_LEFT, TURN_RIGHT, EnvConfig
-from longhot_mjx.env.fields import field_interp
+from longhot_mjx.env.fields import pooled_field_interp
 from longhot_mjx.env.pool import EpisodePool
 from longhot_mjx.env.rules import HELD, IN_SCENE, WorldState
 
@@ -35,8 +35,18 @@ def scripted_action(pool: EpisodePool, world: WorldState, config: EnvConfig) -> 
     want_container = ~world.container_held
     # Sub-goal: 0 container, 1 next target, 2 goal.
     phase = jnp.where(want_container, 0, jnp.where(any_left, 1, 2))
-    fields = jnp.stack([pool.container_field[ep], pool.target_fields[ep][next_t], pool.goal_field[ep]])
-    field = fields[phase]
+    o, cs = pool.grid_origin[ep], pool.cell_size
+
+    def value(p: jnp.ndarray) -> jnp.ndarray:
+        v = jnp.stack(
+            [
+                pooled_field_interp(pool.container_field, ep, o, cs, p),
+                pooled_field_interp(pool.target_fields, ep, o, cs, p)[next_t],
+                pooled_field_interp(pool.goal_field, ep, o, cs, p),
+            ]
+        )
+        return v[phase]
+
     spot = jnp.stack([world.container_pos, world.target_pos[next_t], pool.goal[ep]])[phase]
     dist = jnp.linalg.norm(spot - xy)
     carrying = jnp.any(world.target_status == HELD)
@@ -51,7 +61,7 @@ def scripted_action(pool: EpisodePool, world: WorldState, config: EnvConfig) -> 
     blocked = jnp.stack(
         [analytic_collides(p, pool.box_min[ep], pool.box_max[ep], pool.box_valid[ep]) for p in nxt]
     )
-    values = jnp.stack([field_interp(field, pool.grid_origin[ep], pool.cell_size, p) for p in nxt])
+    values = jnp.stack([value(p) for p in nxt])
     values = jnp.where(blocked, jnp.inf, values)
     # Prefer small turns on near-ties so the agent does not dither.
     values = values + 1e-3 * jnp.abs(turns)

@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 import jax.numpy as jnp
 import numpy as np
 
-from longhot_mjx.env.fields import field_at
+from longhot_mjx.env.fields import pooled_grid_at
 from longhot_mjx.env.rules import DELIVERED, HELD, WorldState
 
 METRIC_NAMES = ("success", "progress", "spl", "ppl", "energy", "picked")
@@ -23,9 +23,12 @@ METRIC_NAMES = ("success", "progress", "spl", "ppl", "energy", "picked")
 def goal_distances(
     world: WorldState, goal_field: jnp.ndarray, origin: jnp.ndarray, cell_size: float
 ) -> jnp.ndarray:
-    """float32 (K,) geodesic distance of each target to the goal where it is now."""
+    """float32 (K,) geodesic distance of each target to the goal where it is now.
+
+    `goal_field` is the pool's (P, H, W) array (indexed by the world's episode).
+    """
     where = jnp.where((world.target_status == HELD)[:, None], world.pose[None, :2], world.target_pos)
-    d = field_at(goal_field, origin, cell_size, where)
+    d = pooled_grid_at(goal_field, world.episode, origin, cell_size, where)
     return jnp.where(world.target_status == DELIVERED, 0.0, d)
 
 

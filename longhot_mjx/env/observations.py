@@ -54,13 +54,16 @@ def oracle_map(
     extent: float,
     with_objects: bool,
 ) -> jnp.ndarray:
-    """int32 (size, size, 1 or 2) agent-centred map: occupancy classes (+ object classes)."""
+    """int32 (size, size, 1 or 2) agent-centred map: occupancy classes (+ object classes).
+
+    `navigable` is the pool's (P, H, W) array (indexed by the world's episode).
+    """
     pts = map_points(world.pose, size, extent)
-    h, w = navigable.shape
+    h, w = navigable.shape[-2:]
     raw = jnp.floor((pts - origin) / cell_size)
     inside = (raw[..., 0] >= 0) & (raw[..., 0] < w) & (raw[..., 1] >= 0) & (raw[..., 1] < h)
     c = cell_of(pts, origin, cell_size, (h, w))
-    free = navigable[c[..., 0], c[..., 1]]
+    free = navigable[world.episode, c[..., 0], c[..., 1]]
     occ = jnp.where(inside, jnp.where(free, MAP_FREE, MAP_OBSTACLE), MAP_OUTSIDE).astype(jnp.int32)
     if not with_objects:
         return occ[..., None]

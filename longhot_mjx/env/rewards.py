@@ -12,7 +12,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from longhot_mjx.env.config import RewardConfig
-from longhot_mjx.env.fields import field_interp
+from longhot_mjx.env.fields import pooled_field_interp
 from longhot_mjx.env.rules import DELIVERED, HELD, IN_SCENE, StepEvents, WorldState
 
 REWARD_TERMS = ("success", "pick", "d2o", "d2g", "goal", "collision", "slack")
@@ -25,8 +25,11 @@ def target_distances(
     origin: jnp.ndarray,
     cell_size: float,
 ) -> jnp.ndarray:
-    """float32 (K,) shaping distance from point xy to each target (see the module note)."""
-    geo = field_interp(target_fields, origin, cell_size, xy)  # (K,)
+    """float32 (K,) shaping distance from point xy to each target (see the module note).
+
+    `target_fields` is the pool's (P, K, H, W) array; the world's episode selects its fields.
+    """
+    geo = pooled_field_interp(target_fields, world.episode, origin, cell_size, xy)  # (K,)
     euclid = jnp.linalg.norm(world.target_pos - xy, axis=-1)
     return jnp.where(world.target_moved, euclid, geo)
 
@@ -41,7 +44,10 @@ def reward_terms(
     cell_size: float,
     config: RewardConfig,
 ) -> dict[str, jnp.ndarray]:
-    """Each reward term of one step, float32 scalars keyed by `REWARD_TERMS`."""
+    """Each reward term of one step, float32 scalars keyed by `REWARD_TERMS`.
+
+    `goal_field` (P, H, W) and `target_fields` (P, K, H, W) are the pool's arrays (indexed by episode).
+    """
     p0, p1 = before.pose[:2], after.pose[:2]
     # r_d2o: decrease of the distance to the closest target still to be picked (the set after the step).
     remaining = after.target_status == IN_SCENE
@@ -50,8 +56,8 @@ def reward_terms(
     d2o = jnp.where(jnp.any(remaining), jnp.min(d0) - jnp.min(d1), 0.0)
     # r_d2g: held targets travel with the agent, so their largest decrease is the agent's own decrease.
     carried = jnp.any((before.target_status == HELD) & (after.target_status != IN_SCENE))
-    g0 = field_interp(goal_field, origin, cell_size, p0)
-    g1 = field_interp(goal_field, origin, cell_size, p1)
+    g0 = pooled_field_interp(goal_field, before.episode, origin, cell_size, p0)
+    g1 = pooled_field_interp(goal_field, before.episode, origin, cell_size, p1)
     d2g = jnp.where(carried, g0 - g1, 0.0)
     success = jnp.all(after.target_status == DELIVERED) & ~jnp.all(before.target_status == DELIVERED)
     active = ~before.done

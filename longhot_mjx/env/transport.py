@@ -148,8 +148,8 @@ class TransportEnv(Env):
             before,
             world,
             events,
-            pool.goal_field[ep],
-            pool.target_fields[ep],
+            pool.goal_field,
+            pool.target_fields,
             pool.grid_origin[ep],
             pool.cell_size,
             self.config.reward,
@@ -200,13 +200,13 @@ class TransportEnv(Env):
 
     def _initial_goal_distance(self, world: WorldState) -> jnp.ndarray:
         p, ep = self.pool, world.episode
-        return jnp.sum(goal_distances(world, p.goal_field[ep], p.grid_origin[ep], p.cell_size))
+        return jnp.sum(goal_distances(world, p.goal_field, p.grid_origin[ep], p.cell_size))
 
     def _metrics(self, world: WorldState, initial: jnp.ndarray | None = None) -> dict[str, jnp.ndarray]:
         p, ep = self.pool, world.episode
         if initial is None:
             initial = self._initial_goal_distance(self._initial_world(ep))
-        m = episode_metrics(world, p.g_ref[ep], initial, p.goal_field[ep], p.grid_origin[ep], p.cell_size)
+        m = episode_metrics(world, p.g_ref[ep], initial, p.goal_field, p.grid_origin[ep], p.cell_size)
         m["g_pl"] = world.path_length
         m["steps"] = world.step.astype(jnp.float32)
         return m
@@ -226,7 +226,7 @@ class TransportEnv(Env):
         if cfg.oracle_map != "none":
             obs["map"] = oracle_map(
                 world,
-                p.navigable[ep],
+                p.navigable,
                 p.grid_origin[ep],
                 p.cell_size,
                 p.goal[ep],
