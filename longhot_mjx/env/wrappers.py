@@ -1,13 +1,27 @@
-"""Batching and auto-reset around `TransportEnv` (jittable; mujoco_playground/brax style)."""
+"""Batching and auto-reset around `TransportEnv` and `ObjectNavEnv` (jittable; mujoco_playground/brax style).
+
+The auto-reset wrapper needs from the core env: ``transition(state, action) -> (pipeline_state, reward,
+metrics, info)``, ``finish(state, pipeline_state, reward, metrics, info, done=...)``, a ``done`` flag on
+the pipeline state and, optionally, ``fresh_episode(rng) -> (pipeline_state, info entries)`` (without
+it, the transport env's pool draw is used).
+"""
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
-from brax.envs.base import State, Wrapper
+from brax.envs.base import Env, State, Wrapper
 
 from longhot_mjx.env.transport import TransportEnv
 from longhot_mjx.errors import LongHotError
+
+
+def _transport_fresh_episode(core: TransportEnv, rng: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
+    """A new transport episode drawn from the pool, and the info entries that depend on it."""
+    fresh = core.initial_world(jax.random.randint(rng, (), 0, core.pool.size))
+    return fresh, {"initial_goal_distance": core.initial_goal_distance(fresh)}
 
 
 class AutoResetWrapper(Wrapper):
@@ -17,22 +31,24 @@ class AutoResetWrapper(Wrapper):
     and ``done`` is 1 for that step, so training code can log them and cut the returns there.
     """
 
-    def __init__(self, env: TransportEnv):
+    def __init__(self, env: Env):
         super().__init__(env)
-        self._core: TransportEnv = env.unwrapped  # type: ignore[assignment]
+        self._core = env.unwrapped
 
     def step(self, state: State, action: jax.Array) -> State:
         core = self._core
         world, reward, metrics, info = core.transition(state, action)
         rng, sub = jax.random.split(info["rng"])
-        fresh = core.initial_world(jax.random.randint(sub, (), 0, core.pool.size))
+        if hasattr(core, "fresh_episode"):
+            fresh, fresh_info = core.fresh_episode(sub)
+        else:
+            fresh, fresh_info = _transport_fresh_episode(core, sub)
         done = world.done
         next_world = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, world)
         info = dict(info)
         info["rng"] = rng
-        info["initial_goal_distance"] = jnp.where(
-            done, core.initial_goal_distance(fresh), info["initial_goal_distance"]
-        )
+        for key, value in fresh_info.items():
+            info[key] = jnp.where(done, value, info[key])
         return core.finish(state, next_world, reward, metrics, info, done=done)
 
 
@@ -68,13 +84,13 @@ class VmapWrapper(Wrapper):
 
     def reset_to(self, episodes: jax.Array, rng: jax.Array | None = None) -> State:
         """Start the given pool episodes (B,) in the B worlds (`rng` seeds later auto-resets)."""
-        core: TransportEnv = self.env.unwrapped  # type: ignore[assignment]
+        core = self.env.unwrapped
         episodes = jnp.asarray(episodes, jnp.int32)
         keys = jax.random.split(jax.random.PRNGKey(0) if rng is None else rng, episodes.shape[0])
         return jax.vmap(core.reset_to)(episodes, keys)
 
 
-def make_batched_env(env: TransportEnv, batch_size: int, auto_reset: bool = True) -> VmapWrapper:
+def make_batched_env(env: Env, batch_size: int, auto_reset: bool = True) -> VmapWrapper:
     """`VmapWrapper(AutoResetWrapper(env))` (or without auto-reset)."""
     inner = AutoResetWrapper(env) if auto_reset else env
     return VmapWrapper(inner, batch_size)
