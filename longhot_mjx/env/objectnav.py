@@ -47,7 +47,7 @@ from flax import struct
 from longhot_mjx.config import load_config
 from longhot_mjx.env.collision import analytic_collides
 from longhot_mjx.env.config import EnvConfig
-from longhot_mjx.env.fields import field_interp
+from longhot_mjx.env.fields import pooled_field_interp
 from longhot_mjx.env.pool import EpisodePool
 from longhot_mjx.env.rules import WorldState, initial_world, step_world
 from longhot_mjx.errors import EpisodeError, LongHotError
@@ -166,9 +166,9 @@ def object_distances(pool: EpisodePool, ep: jnp.ndarray, xy: jnp.ndarray) -> jnp
     o, c = pool.grid_origin[ep], pool.cell_size
     return jnp.concatenate(
         [
-            field_interp(pool.target_fields[ep], o, c, xy),
-            field_interp(pool.container_field[ep], o, c, xy)[None],
-            field_interp(pool.goal_field[ep], o, c, xy)[None],
+            pooled_field_interp(pool.target_fields, ep, o, c, xy),
+            pooled_field_interp(pool.container_field, ep, o, c, xy)[None],
+            pooled_field_interp(pool.goal_field, ep, o, c, xy)[None],
         ]
     )
 
