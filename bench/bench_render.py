@@ -3,7 +3,7 @@
 Each world is a different standard training apartment with ten visible cylinders on navigable cells and
 its own random pose. Compilation and one warm-up call are excluded; every timed call ends with
 `block_until_ready`, and the best of several repeats is reported with the median (the best is the least
-disturbed by other load on the machine).
+disturbed by other load on the machine), plus renders per second of process CPU time (all threads).
 
     python bench/bench_render.py [--worlds 64 256 1024] [--res 64 128] [--layers 8] [--repeats 5]
 """
@@ -57,21 +57,26 @@ def make_batch(n_worlds: int, n_scenes: int, seed: int) -> tuple[raycast.RenderS
     return batch, jnp.asarray(poses, jnp.float32)
 
 
-def time_renderer(fn, scene, poses, repeats: int, min_seconds: float) -> list[float]:
-    """Seconds per batched call, one figure per repeat (each repeat runs for at least `min_seconds`)."""
+def time_renderer(fn, scene, poses, repeats: int, min_seconds: float) -> tuple[list[float], list[float]]:
+    """Wall-clock and process CPU seconds per batched call, one figure per repeat.
+
+    Each repeat runs for at least `min_seconds`. CPU time (all threads) is less sensitive than wall time
+    to other programs sharing the machine.
+    """
     jax.block_until_ready(fn(scene, poses))  # compile + warm-up
     jax.block_until_ready(fn(scene, poses))
-    out = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        n, t0 = 0, time.perf_counter()
+        n, t0, c0 = 0, time.perf_counter(), time.process_time()
         while True:
             jax.block_until_ready(fn(scene, poses))
             n += 1
             dt = time.perf_counter() - t0
             if dt >= min_seconds:
                 break
-        out.append(dt / n)
-    return out
+        wall.append(dt / n)
+        cpu.append((time.process_time() - c0) / n)
+    return wall, cpu
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -89,14 +94,19 @@ def main(argv: list[str] | None = None) -> int:
     print(f"device: {dev.platform} / {dev.device_kind} ({jax.device_count()} device(s)); cpu: {cpu_model()}")
     slots = f"box slots {MAX_BOXES}, cylinders {raycast.NUM_CYLINDERS}, layers {args.layers}"
     print(f"jax {jax.__version__}; {slots}")
-    print(f"{'res':>7} {'worlds':>7} {'renders/s best':>15} {'median':>10} {'us/render':>10}")
+    print(
+        f"{'res':>7} {'worlds':>7} {'renders/s best':>15} {'median':>10} {'us/render':>10} {'per CPU-s':>10}"
+    )
     for res in args.res:
         fn = raycast.batch_renderer(CameraConfig(res, res), layers=args.layers)
         for n in args.worlds:
             scene, poses = make_batch(n, args.scenes, args.seed)
-            times = time_renderer(fn, scene, poses, args.repeats, args.min_seconds)
-            best, med = n / min(times), n / statistics.median(times)
-            print(f"{res:>3}x{res:<3} {n:>7} {best:>15,.0f} {med:>10,.0f} {1e6 / best:>10.1f}", flush=True)
+            wall, cpu = time_renderer(fn, scene, poses, args.repeats, args.min_seconds)
+            best, med, per_cpu = n / min(wall), n / statistics.median(wall), n / min(cpu)
+            row = (
+                f"{res:>3}x{res:<3} {n:>7} {best:>15,.0f} {med:>10,.0f} {1e6 / best:>10.1f} {per_cpu:>10,.0f}"
+            )
+            print(row, flush=True)
     return 0
 
 
