@@ -21,17 +21,17 @@ from longhot_mjx.scenes.floorplan import (
 )
 from longhot_mjx.scenes.splits import SPLITS, load_grid, load_plan
 
-# sha256 of the canonical JSON of a few plans, made by GENERATOR_VERSION "1". These guard against an
+# sha256 of the canonical JSON of a few plans, made by GENERATOR_VERSION "2". These guard against an
 # accidental change of the generator (or of numpy's random stream). A deliberate change of the generator
 # must bump GENERATOR_VERSION and re-pin these digests, since published episode files refer to the plans.
 PINNED_DIGESTS = {
-    ("standard", 0): "21e7c50719ffbc917f9e86aa5068fb8bcd1de4b20ea0907419cb6cd878f4ac87",
-    ("standard", 1000): "444ac692169d08a147e14d40fe0a7a3e984aa6fce30bc12cb6e8c173455ffbe7",
-    ("standard", 2014): "4277db72567ae97f252424c56d38e65ceca5ee0033b3c4d83d3b864e7095b4b4",
-    ("large", 0): "47a00dba82ca96b1c7e707c16dcd23f912e52159ff6ba055b8a4ffb8dd9c9da2",
-    ("large", 25): "f537fd5c6015aaadf386098dc4fcb9b9eb0c3c81470cb091766d219ac5a94c6e",
+    ("standard", 0): "1478a45067b7a6939da0c663373f64b0f33f1092bda7d736f5cbb7e99fb0948b",
+    ("standard", 1000): "9efc1e76563fb76a6de5e6388c8f6d092b362fe78dadd191ad0de0f20d0480aa",
+    ("standard", 2014): "2ced3b264a52fefae632f66e8417b3083fa80fb136470b3a627c50986c938961",
+    ("large", 0): "5efedfe4249f9b8020055aa4ea4ad1890b4e98f2e7f50adf2417d9008dad2aff",
+    ("large", 25): "000af01f9326cb5fdcd9c2006b8b1bbfa16207b89b1e53a5bf5a3e649e3f0447",
 }
-PINNED_TINY_DIGEST = "c89e247cc69d93dd487dec979e1541095ecce44214b5c283d0cd461d73e9eec6"
+PINNED_TINY_DIGEST = "be0a2dec0a6845b4731b758d8eae87aa0779358f810d3351f73c18bb974a4a9e"
 EPS = 1e-6
 
 
@@ -56,7 +56,7 @@ def box_gap(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def test_generator_version_is_the_pinned_one():
-    assert GENERATOR_VERSION == "1", "re-pin PINNED_DIGESTS for the new generator version"
+    assert GENERATOR_VERSION == "2", "re-pin PINNED_DIGESTS for the new generator version"
 
 
 @pytest.mark.parametrize(("family", "seed"), sorted(PINNED_DIGESTS))
@@ -162,6 +162,16 @@ def test_furniture_stands_inside_the_apartment(all_scenes):
         assert np.all(f[:, 2] > f[:, 0]) and np.all(f[:, 3] > f[:, 1]) and np.all(f[:, 4] > 0)
         assert f[:, 0].min() >= t - EPS and f[:, 1].min() >= t - EPS, plan.scene_id
         assert f[:, 2].max() <= plan.width - t + EPS and f[:, 3].max() <= plan.depth - t + EPS
+
+
+def test_furniture_leaves_no_sliver_passages(all_scenes):
+    # A piece either touches another obstacle or leaves a passage of at least min_passage (0.9 m).
+    for _, plan, _ in all_scenes:
+        for i, f in enumerate(plan.furniture):
+            others = list(plan.walls) + [g for j, g in enumerate(plan.furniture) if j != i]
+            for o in others:
+                gap = box_gap(f[:4], np.asarray(o[:4]))
+                assert gap <= EPS or gap >= 0.9 - EPS, f"{plan.scene_id}: furniture {i}, gap {gap:.2f} m"
 
 
 def test_navigable_space_is_one_component(all_scenes):

@@ -4,12 +4,15 @@ It is privileged (reads the world state and the pool's fields) and exists to sho
 solvable and the rules work: container first, then the targets in G_ref's order, then the goal.
 Navigation is greedy on the geodesic field of the current sub-goal: of the 12 headings reachable by
 30-degree turns, it takes the one whose next forward position is lowest on the field and free of
-obstacles, turning towards it the short way round, and walks when it faces it. It acts (PICKUP / DROP)
+obstacles, turning towards it the short way round, and walks when it faces it. Where no heading leads
+lower than where it stands (a local minimum of the 0.25 m / 30-degree motion lattice, e.g. at a doorway
+approached at an awkward angle), it takes a random FORWARD/TURN action to get out. It acts (PICKUP / DROP)
 once it stands within `ACT_DISTANCE` of the object, close enough that nothing else is nearer.
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from longhot_mjx.env.collision import analytic_collides
@@ -23,8 +26,10 @@ ACT_DISTANCE = 0.45
 DROP_DISTANCE = 1.0
 
 
-def scripted_action(pool: EpisodePool, world: WorldState, config: EnvConfig) -> jnp.ndarray:
-    """int32 (): the scripted agent's next action in `world`."""
+def scripted_action(
+    pool: EpisodePool, world: WorldState, config: EnvConfig, key: jax.Array | None = None
+) -> jnp.ndarray:
+    """int32 (): the scripted agent's next action in `world` (`key` drives the escape from local minima)."""
     ep = world.episode
     xy, yaw = world.pose[:2], world.pose[2]
     k = world.target_status.shape[0]
@@ -67,5 +72,8 @@ def scripted_action(pool: EpisodePool, world: WorldState, config: EnvConfig) -> 
     values = values + 1e-3 * jnp.abs(turns)
     best = turns[jnp.argmin(values)]
     move = jnp.where(best == 0, FORWARD, jnp.where(best > 0, TURN_LEFT, TURN_RIGHT))
+    stuck = jnp.min(values) >= value(xy) - 1e-3
+    if key is not None:
+        move = jnp.where(stuck, jax.random.randint(key, (), FORWARD, TURN_RIGHT + 1), move)
     del k
     return jnp.where(act_here, act, move).astype(jnp.int32)

@@ -37,8 +37,8 @@ def scripted_policy(pool: EpisodePool, config: EnvConfig, checkpoint: str | None
         raise ValueError("the scripted method takes no checkpoint")
 
     def act(state: State, carry: Any, key: jax.Array) -> tuple[jnp.ndarray, Any]:
-        del key
-        return jax.vmap(lambda w: scripted_action(pool, w, config))(state.pipeline_state), carry
+        keys = jax.random.split(key, state.reward.shape[0])
+        return jax.vmap(lambda w, k: scripted_action(pool, w, config, k))(state.pipeline_state, keys), carry
 
     return Policy(name="scripted", init=lambda batch: (), act=act, env_overrides={"render": False})
 

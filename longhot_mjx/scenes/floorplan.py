@@ -23,7 +23,7 @@ import numpy as np
 
 from longhot_mjx.errors import SceneGenerationError
 
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 WALL_THICKNESS = 0.1
 WALL_HEIGHT = 2.5
 AGENT_RADIUS = 0.2
@@ -131,6 +131,9 @@ class ApartmentConfig:
     furniture_side_range: tuple[float, float] = (0.4, 1.8)
     furniture_height_range: tuple[float, float] = (0.4, 1.1)
     door_clearance: float = 1.0
+    #: A furniture box either touches another obstacle or leaves at least this gap (no slivers of floor
+    #: an agent could only pass in a perfectly straight line).
+    min_passage: float = 0.9
     max_attempts: int = 20
 
     def __post_init__(self) -> None:
@@ -358,8 +361,9 @@ class ApartmentGenerator(Generator):
         cfg = self.config
         t = WALL_THICKNESS / 2
         _, pts, inside = cell_centres(width, depth, self.cell_size)
-        clearance = box_distances(pts, np.asarray(_wall_boxes(walls, width, depth)[0]))
-        door_rects_np = np.asarray(_wall_boxes(walls, width, depth)[1], np.float64).reshape(-1, 4)
+        wall_rects, door_rects = _wall_boxes(walls, width, depth)
+        clearance = box_distances(pts, np.asarray(wall_rects))
+        door_rects_np = np.asarray(door_rects, np.float64).reshape(-1, 4)
         placed: list[list[float]] = []
         for x0, y0, x1, y1 in rooms:
             n = int(rng.integers(cfg.furniture_per_room[0], cfg.furniture_per_room[1] + 1))
@@ -370,7 +374,10 @@ class ApartmentGenerator(Generator):
                 if inner[2] - inner[0] < sx + 0.9 or inner[3] - inner[1] < sy + 0.9:
                     continue
                 # Against a wall half of the time, else free-standing with room to walk around it.
-                roomy = inner[2] - inner[0] >= sx + 1.2 and inner[3] - inner[1] >= sy + 1.2
+                roomy = (
+                    inner[2] - inner[0] >= sx + 2 * cfg.min_passage
+                    and inner[3] - inner[1] >= sy + 2 * cfg.min_passage
+                )
                 if rng.random() < 0.5 or not roomy:
                     side = int(rng.integers(4))
                     fx = _q(rng.uniform(inner[0], inner[2] - sx))
@@ -384,13 +391,18 @@ class ApartmentGenerator(Generator):
                     else:
                         fy = inner[3] - sy
                 else:
-                    fx = _q(rng.uniform(inner[0] + 0.6, inner[2] - sx - 0.6))
-                    fy = _q(rng.uniform(inner[1] + 0.6, inner[3] - sy - 0.6))
+                    m = cfg.min_passage
+                    fx = _q(rng.uniform(inner[0] + m, inner[2] - sx - m))
+                    fy = _q(rng.uniform(inner[1] + m, inner[3] - sy - m))
                 box = [round(fx, 3), round(fy, 3), round(fx + sx, 3), round(fy + sy, 3), height]
                 grown = (
                     np.array([box[0], box[1], box[2], box[3]]) + np.array([-1, -1, 1, 1]) * cfg.door_clearance
                 )
                 if len(door_rects_np) and np.any(_overlaps(grown, door_rects_np)):
+                    continue
+                others = np.asarray(wall_rects + [p[:4] for p in placed], np.float64)
+                gaps = _box_gaps(np.asarray(box[:4]), others)
+                if np.any((gaps > 1e-6) & (gaps < cfg.min_passage)):
                     continue
                 trial = np.minimum(clearance, box_distances(pts, np.asarray([box[:4]])))
                 if count_components(inside & (trial > AGENT_RADIUS)) != 1:
@@ -421,6 +433,13 @@ def _line_box(axis: int, coord: float, a: float, b: float, t: float) -> list[flo
     if axis == 0:
         return [coord - t, a, coord + t, b]
     return [a, coord - t, b, coord + t]
+
+
+def _box_gaps(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """Euclidean gap between rectangle `box` (4,) and each of `boxes` (N, 4); 0 where they touch/overlap."""
+    dx = np.maximum(np.maximum(boxes[:, 0] - box[2], box[0] - boxes[:, 2]), 0.0)
+    dy = np.maximum(np.maximum(boxes[:, 1] - box[3], box[1] - boxes[:, 3]), 0.0)
+    return np.hypot(dx, dy)
 
 
 def _overlaps(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
