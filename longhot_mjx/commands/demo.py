@@ -20,7 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from longhot_mjx.commands import show
-    from longhot_mjx.env.config import EnvConfig
+    from longhot_mjx.env.config import load_env_config
     from longhot_mjx.evaluation.evaluate import evaluate_episodes, format_table, write_json
     from longhot_mjx.scenes.dataset import dataset_path, meta_for, save_dataset
     from longhot_mjx.scenes.episodes import sample_episodes
@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     doc = evaluate_episodes(
         "scripted",
         episodes,
-        EnvConfig(num_objects=4),
+        load_env_config(),
         workers=args.workers,
         source={"episodes_file": str(path)},
     )

@@ -35,14 +35,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--early-termination", action="store_true", help="a PICKUP with nothing in range ends it"
     )
-    parser.add_argument("--max-steps", type=_positive, default=2500, help="episode length T")
+    parser.add_argument("--env-config", default=None, help="transport config YAML (default: packaged)")
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key (repeatable)"
+    )
     parser.add_argument("--batch", type=_positive, default=256, help="worlds stepped together")
     parser.add_argument("--workers", type=_positive, default=2, help="host processes for episodes and fields")
     parser.add_argument("--out", required=True, help="output folder for metrics.json")
 
 
 def run(args: argparse.Namespace) -> int:
-    from longhot_mjx.env.config import EnvConfig
+    from longhot_mjx.env.config import load_env_config
     from longhot_mjx.evaluation.evaluate import evaluate_episodes, format_table, write_json
     from longhot_mjx.scenes.dataset import load_dataset
     from longhot_mjx.scenes.episodes import sample_episodes
@@ -61,8 +64,10 @@ def run(args: argparse.Namespace) -> int:
             "objects": args.objects,
             "seed": args.seed,
         }
-    k = episodes[0].num_objects
-    config = EnvConfig(num_objects=k, max_steps=args.max_steps, early_termination=args.early_termination)
+    overrides = [f"num_objects={episodes[0].num_objects}", *args.set]
+    if args.early_termination:
+        overrides.append("early_termination=true")
+    config = load_env_config(args.env_config, overrides)
     doc = evaluate_episodes(
         args.method,
         episodes,

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib.resources
+import os
+from collections.abc import Iterable
 from typing import Literal
 
 #: Action ids (SPEC §3).
@@ -59,3 +62,17 @@ class EnvConfig:
             raise ValueError(f"collision must be analytic or mjx, got {self.collision!r}")
         if self.max_steps <= 0 or self.resolution <= 0 or self.map_size <= 0:
             raise ValueError("max_steps, resolution and map_size must be positive")
+
+
+CONFIG_FILE = "env/transport.yaml"
+
+
+def load_env_config(path: str | os.PathLike | None = None, overrides: Iterable[str] = ()) -> EnvConfig:
+    """`EnvConfig` from `path` (default: the packaged ``configs/env/transport.yaml``) and dotted overrides."""
+    from longhot_mjx.config import load_config
+
+    if path is not None:
+        return load_config(EnvConfig, path, overrides)
+    res = importlib.resources.files("longhot_mjx.configs").joinpath(CONFIG_FILE)
+    with importlib.resources.as_file(res) as p:
+        return load_config(EnvConfig, p, overrides)
