@@ -8,10 +8,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from longhot_mjx.env.collision import analytic_collides, disc_box_distance
+from longhot_mjx.env.collision import analytic_collides
 from longhot_mjx.env.config import EnvConfig
+from longhot_mjx.env.invariants import invariants
 from longhot_mjx.env.pool import build_pool
-from longhot_mjx.env.rules import DELIVERED, HELD, IN_SCENE
+from longhot_mjx.env.rules import DELIVERED
 from longhot_mjx.env.transport import TransportEnv
 from longhot_mjx.env.wrappers import make_batched_env
 from longhot_mjx.scenes.episodes import sample_episodes
@@ -33,30 +34,16 @@ def test_invariants_under_random_actions(pool):
         # Bias towards PICKUP/DROP so that the hand and delivery rules are exercised often.
         a = jax.random.choice(key, 5, (worlds,), p=jnp.array([0.4, 0.15, 0.15, 0.15, 0.15]))
         nxt = env.step(state, a)
-        w = nxt.pipeline_state
-        ep = w.episode
-        d = jax.vmap(
-            lambda p, e: jnp.min(
-                jnp.where(pool.box_valid[e], disc_box_distance(p, pool.box_min[e], pool.box_max[e]), 1e9)
-            )
-        )(w.pose[:, :2], ep)
-        status = w.target_status
-        one_place = jnp.all((status == IN_SCENE) | (status == HELD) | (status == DELIVERED))
-        hand_ok = jnp.all(nxt.obs["hand"][:, :4] == (status == HELD)) & jnp.all(
-            nxt.obs["goal_state"] == (status == DELIVERED)
-        )
-        cap_ok = jnp.all(w.container_held | (jnp.sum(status == HELD, axis=1) <= 2))
-        finite = jnp.all(jnp.isfinite(nxt.reward)) & jnp.all(
-            jnp.stack([jnp.all(jnp.isfinite(v)) for v in nxt.metrics.values()])
-        )
+        inv = invariants(pool, nxt)
+        delivered = jnp.sum(nxt.pipeline_state.target_status == DELIVERED)
         return nxt, (
-            jnp.min(d),
-            one_place,
-            hand_ok,
-            cap_ok,
-            finite,
+            inv["clearance"],
+            inv["one_place"],
+            inv["observed"],
+            inv["capacity"],
+            inv["finite"],
             jnp.sum(nxt.done),
-            jnp.sum(status == DELIVERED),
+            delivered,
         )
 
     run = jax.jit(lambda s, keys: jax.lax.scan(body, s, keys))
