@@ -22,10 +22,11 @@ from longhot_mjx.scenes.splits import SPLITS, load_grid
 OCTILE = 1.0824
 #: Slack (m) for cell quantisation and the fast-marching error when comparing with another method.
 SLACK = 0.15
-#: sha256 of `json.dumps([ep.to_dict() ...], sort_keys=True)` of test/default/K=4/seed 0, episodes 0..2.
-#: A change of the sampler, of the scenes or of the geodesic fields changes it: such a change must bump
-#: EPISODE_GENERATOR_VERSION (published episode files would no longer validate) and re-pin this.
-PINNED_DIGEST = "de7aae193599312d55cdc4399772c853e1a7522beb34d2eed29275535f9d3bff"
+#: sha256 of `json.dumps([ep.to_dict() ...], sort_keys=True)` of test/default/K=4/seed 0, episodes 0..2,
+#: with scene GENERATOR_VERSION "2". It guards against an accidental change of the episodes. A deliberate
+#: change of the scenes (which bumps floorplan.GENERATOR_VERSION, recorded in every dataset header) or of
+#: the sampler or the geodesic fields (bump EPISODE_GENERATOR_VERSION) re-pins it.
+PINNED_DIGEST = "d25c6d5ff5009256fde3815770b5b02843d43796123e00b10a6e425495ac52b4"
 
 
 def _ind_fields(grid, sources):
@@ -170,7 +171,7 @@ def test_same_arguments_same_bytes_for_any_worker_count():
 def test_pinned_digest():
     eps = E.sample_episodes("test", "default", 3, 4, seed=0)
     text = json.dumps([ep.to_dict() for ep in eps], sort_keys=True)
-    assert hashlib.sha256(text.encode()).hexdigest() == PINNED_DIGEST
+    assert hashlib.sha256(text.encode()).hexdigest() == PINNED_DIGEST, "episodes changed: see PINNED_DIGEST"
 
 
 def test_progress_is_reported_for_every_episode():

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import atexit
 import collections
+import concurrent.futures
 import dataclasses
 import functools
 import hashlib
@@ -640,24 +641,24 @@ def scene_chunks(keys: Sequence[Any], workers: int) -> list[list[int]]:
     return sorted(chunks, key=lambda c: (-len(c), c[0]))
 
 
-_POOLS: dict[int, Any] = {}
+_POOLS: dict[int, concurrent.futures.ProcessPoolExecutor] = {}
 
 
 def shutdown_workers() -> None:
     """Stop the worker processes kept by `run_chunks` (also done at interpreter exit)."""
     while _POOLS:
         _, pool = _POOLS.popitem()
-        pool.terminate()
-        pool.join()
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _worker_pool(workers: int) -> Any:
-    """A pool of `workers` spawned processes, kept between calls (their scene caches stay warm)."""
+def _worker_pool(workers: int) -> concurrent.futures.ProcessPoolExecutor:
+    """`workers` spawned processes, kept between calls (their scene caches stay warm)."""
     pool = _POOLS.get(workers)
     if pool is None:
         if not _POOLS:
             atexit.register(shutdown_workers)
-        pool = _POOLS[workers] = multiprocessing.get_context("spawn").Pool(workers)
+        ctx = multiprocessing.get_context("spawn")
+        pool = _POOLS[workers] = concurrent.futures.ProcessPoolExecutor(workers, mp_context=ctx)
     return pool
 
 
@@ -670,7 +671,8 @@ def run_chunks(
 ) -> list[list[Any]]:
     """``[fn(t) for t in tasks]``, in `workers` processes when > 1; `progress(size)` as each task is done.
 
-    `fn` must be a module-level function. Errors are re-raised here, the first in task order.
+    `fn` must be a module-level function. Errors are re-raised here, the first in task order; a worker
+    that dies raises `concurrent.futures.process.BrokenProcessPool` instead of hanging.
     """
     results: list[list[Any] | None] = [None] * len(tasks)
     if workers <= 1 or len(tasks) <= 1:
@@ -680,17 +682,16 @@ def run_chunks(
                 progress(sizes[i])
         return results  # type: ignore[return-value]
     pool = _worker_pool(workers)
-    pending = [pool.apply_async(fn, (task,)) for task in tasks]
     try:
-        for i, res in enumerate(pending):
-            results[i] = res.get()
+        pending = [pool.submit(fn, task) for task in tasks]
+        for i, fut in enumerate(pending):
+            results[i] = fut.result()
             if progress:
                 progress(sizes[i])
     except BaseException:
         # Do not leave the other tasks running: drop this pool (a later call starts a fresh one).
         _POOLS.pop(workers, None)
-        pool.terminate()
-        pool.join()
+        pool.shutdown(wait=False, cancel_futures=True)
         raise
     return results  # type: ignore[return-value]
 
