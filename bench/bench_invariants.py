@@ -65,7 +65,7 @@ def main() -> int:
         "deliveries": jnp.int32(0),
     }
     carry = (jax.jit(env.reset)(jax.random.PRNGKey(0)), acc)
-    iters = max(1, args.steps // (b * args.chunk))
+    iters = max(1, -(-args.steps // (b * args.chunk)))  # at least --steps
     key = jax.random.PRNGKey(1)
     carry = run(carry, jax.random.split(key, args.chunk))  # compile + first chunk
     jax.block_until_ready(carry)
