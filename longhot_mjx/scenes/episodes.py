@@ -6,7 +6,9 @@ An episode is sampled in a scene of its split as the paper does: first the goal,
 (each within goal-range of the goal, at least obj-dist-min from every other target and at most
 obj-dist-max from at least one other target), then the container and the agent's start within goal-range
 of the goal. Every position is the centre of a navigable cell and every distance is geodesic, read from
-fast-marching fields (`OccupancyGrid.geodesic_field`, narrow-banded to the distance a check needs).
+fast-marching fields (`OccupancyGrid.geodesic_field` run on a window around the source and narrow-banded
+to the distance a check needs, `windowed_field`), cached per scene by source cell and band
+(`GeodesicCache`).
 Objects are also kept apart in the plane: targets at least `TARGET_SEPARATION` from the goal and each
 other, the container at least `OBJECT_CLEARANCE` from the goal and the targets, and the start at least
 `OBJECT_CLEARANCE` from every object, so no two cylinders overlap and the agent never starts inside one.
