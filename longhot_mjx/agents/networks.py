@@ -1,0 +1,213 @@
+"""The flat recurrent agents of SPEC §7 as flax linen modules (jittable).
+
+`make_network(kind, config)` builds an `ActorCritic` for one of `KINDS`:
+
+  nomap              RGB-D CNN (kernels 8/4/3, strides 4/2/1, channels 32/64/32 -> Dense 512), O_h and O_g
+                     -> Dense 32 each, previous-action embedding 32, GRU core, policy and value heads.
+  oraclemap_occ      nomap plus the oracle map encoder on one map channel (occupancy classes).
+  oraclemap_occ_obj  nomap plus the oracle map encoder on two map channels (occupancy and object classes).
+
+Map encoder: every map channel embedded with its own table (dimension 16), the embeddings concatenated,
+a CNN (kernels 4/3/2, strides 3/1/1, channels 32/64/32) -> Dense 256.
+
+Calling convention (time-major, as the PPO rollout stores it):
+
+  carry   float32 (B, H)          the GRU state (`initial_carry`)
+  obs     dict of (T, B, ...)     the transport env's observations (see `env.transport`)
+  resets  bool    (T, B)          True where obs[t] starts a new episode: the carry is zeroed before step t
+  ->      (carry (B, H), logits float32 (T, B, A), value float32 (T, B))
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Mapping
+from typing import Literal
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from longhot_mjx.env.config import NUM_ACTIONS, EnvConfig
+from longhot_mjx.env.observations import MAP_OBJECT_CLASSES
+from longhot_mjx.errors import ConfigError
+
+KINDS = ("nomap", "oraclemap_occ", "oraclemap_occ_obj")
+#: Occupancy classes of map channel 0 (outside, free, obstacle), then object classes of channel 1.
+MAP_CLASSES = (3, MAP_OBJECT_CLASSES)
+#: The env's `oracle_map` setting that each kind needs.
+ORACLE_MAP_OF_KIND = {"nomap": "none", "oraclemap_occ": "occ", "oraclemap_occ_obj": "occ_obj"}
+
+Kind = Literal["nomap", "oraclemap_occ", "oraclemap_occ_obj"]
+
+
+@dataclasses.dataclass(frozen=True)
+class NetworkConfig:
+    """Sizes of the flat agents (SPEC §7 defaults); `hidden_size` is the GRU state size."""
+
+    hidden_size: int = 512
+    visual_features: int = 512
+    state_features: int = 32
+    action_embedding: int = 32
+    map_embedding: int = 16
+    map_features: int = 256
+    #: Convolution padding: "VALID" (as MultiON's CNN) needs images of at least 36 px; "SAME" takes any size.
+    cnn_padding: Literal["VALID", "SAME"] = "VALID"
+    #: Depth is divided by this before entering the CNN (the env's clip, metres).
+    max_depth: float = 5.0
+    num_actions: int = NUM_ACTIONS
+
+    def __post_init__(self) -> None:
+        for name in ("hidden_size", "visual_features", "state_features", "action_embedding", "map_embedding"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.cnn_padding not in ("VALID", "SAME"):
+            raise ValueError(f"cnn_padding must be VALID or SAME, got {self.cnn_padding!r}")
+        if self.max_depth <= 0 or self.num_actions < 2:
+            raise ValueError("max_depth must be positive and num_actions at least 2")
+
+
+def _dense(features: int, scale: float = np.sqrt(2)) -> nn.Dense:
+    return nn.Dense(features, kernel_init=nn.initializers.orthogonal(scale), bias_init=nn.initializers.zeros)
+
+
+class ConvEncoder(nn.Module):
+    """A ReLU CNN then a Dense layer: (N, H, W, C) float32 -> (N, features)."""
+
+    kernels: tuple[int, ...]
+    strides: tuple[int, ...]
+    channels: tuple[int, ...]
+    features: int
+    padding: str = "VALID"
+
+    @nn.compact
+    def __call__(self, x: jnp.ndarray) -> jnp.ndarray:
+        for k, s, c in zip(self.kernels, self.strides, self.channels, strict=True):
+            if self.padding == "VALID" and min(x.shape[1:3]) < k:
+                raise ConfigError(
+                    f"input of {x.shape[1]}x{x.shape[2]} cells is too small for a {k}x{k} VALID convolution; "
+                    "use a larger resolution or network.cnn_padding=SAME"
+                )
+            x = nn.Conv(
+                c, (k, k), (s, s), padding=self.padding, kernel_init=nn.initializers.orthogonal(2**0.5)
+            )(x)
+            x = nn.relu(x)
+        x = x.reshape(x.shape[0], -1)
+        return nn.relu(_dense(self.features)(x))
+
+
+class ScannedGRU(nn.Module):
+    """A GRU over time (axis 0) whose carry is zeroed where ``resets`` is set (before the step)."""
+
+    @functools.partial(
+        nn.scan, variable_broadcast="params", in_axes=0, out_axes=0, split_rngs={"params": False}
+    )
+    @nn.compact
+    def __call__(self, carry: jnp.ndarray, xs: tuple[jnp.ndarray, jnp.ndarray]):
+        x, resets = xs
+        carry = jnp.where(resets[:, None], jnp.zeros_like(carry), carry)
+        carry, y = nn.GRUCell(features=carry.shape[-1])(carry, x)
+        return carry, y
+
+
+class ActorCritic(nn.Module):
+    """Encoders, GRU core, categorical policy logits and a scalar value (see the module docstring)."""
+
+    kind: str
+    config: NetworkConfig
+
+    @nn.compact
+    def __call__(self, carry: jnp.ndarray, obs: Mapping[str, jnp.ndarray], resets: jnp.ndarray):
+        cfg = self.config
+        t, b = resets.shape
+        flat = {k: v.reshape((t * b, *v.shape[2:])) for k, v in obs.items()}
+        rgb = flat["rgb"].astype(jnp.float32) / 255.0
+        depth = flat["depth"].astype(jnp.float32) / cfg.max_depth
+        visual = ConvEncoder((8, 4, 3), (4, 2, 1), (32, 64, 32), cfg.visual_features, cfg.cnn_padding)(
+            jnp.concatenate([rgb, depth], axis=-1)
+        )
+        hand = nn.relu(_dense(cfg.state_features)(flat["hand"].astype(jnp.float32)))
+        goal = nn.relu(_dense(cfg.state_features)(flat["goal_state"].astype(jnp.float32)))
+        prev = nn.Embed(cfg.num_actions + 1, cfg.action_embedding)(flat["prev_action"].astype(jnp.int32) + 1)
+        feats = [visual, hand, goal, prev]
+        if self.kind != "nomap":
+            m = flat["map"].astype(jnp.int32)
+            channels = 1 if self.kind == "oraclemap_occ" else 2
+            if m.shape[-1] != channels:
+                raise ConfigError(f"{self.kind} expects a map with {channels} channel(s), got {m.shape[-1]}")
+            emb = [
+                nn.Embed(MAP_CLASSES[c], cfg.map_embedding, name=f"map_embed_{c}")(m[..., c])
+                for c in range(channels)
+            ]
+            feats.append(
+                ConvEncoder((4, 3, 2), (3, 1, 1), (32, 64, 32), cfg.map_features, cfg.cnn_padding)(
+                    jnp.concatenate(emb, axis=-1)
+                )
+            )
+        x = jnp.concatenate(feats, axis=-1).reshape(t, b, -1)
+        carry, y = ScannedGRU()(carry, (x, resets))
+        logits = _dense(cfg.num_actions, 0.01)(y)
+        value = _dense(1, 1.0)(y)[..., 0]
+        return carry, logits, value
+
+
+def make_network(kind: str, config: NetworkConfig | None = None) -> ActorCritic:
+    """The `ActorCritic` of agent `kind` (one of `KINDS`)."""
+    if kind not in KINDS:
+        raise ConfigError(f"unknown network kind {kind!r}; known: {', '.join(KINDS)}")
+    return ActorCritic(kind=kind, config=config or NetworkConfig())
+
+
+def initial_carry(batch: int, config: NetworkConfig) -> jnp.ndarray:
+    """float32 (batch, hidden_size) zeros: the GRU state at the start of every episode."""
+    return jnp.zeros((batch, config.hidden_size), jnp.float32)
+
+
+def observation_spec(kind: str, env: EnvConfig) -> dict[str, jax.ShapeDtypeStruct]:
+    """Shapes and dtypes of one world's observation that agent `kind` reads from a transport env."""
+    if kind not in KINDS:
+        raise ConfigError(f"unknown network kind {kind!r}; known: {', '.join(KINDS)}")
+    r, k = env.resolution, env.num_objects
+    spec = {
+        "rgb": jax.ShapeDtypeStruct((r, r, 3), jnp.uint8),
+        "depth": jax.ShapeDtypeStruct((r, r, 1), jnp.float32),
+        "hand": jax.ShapeDtypeStruct((k + 1,), jnp.float32),
+        "goal_state": jax.ShapeDtypeStruct((k,), jnp.float32),
+        "prev_action": jax.ShapeDtypeStruct((), jnp.int32),
+    }
+    if kind != "nomap":
+        channels = 1 if kind == "oraclemap_occ" else 2
+        spec["map"] = jax.ShapeDtypeStruct((env.map_size, env.map_size, channels), jnp.int32)
+    return spec
+
+
+def dummy_obs(kind: str, env: EnvConfig, batch: int = 1) -> dict[str, jnp.ndarray]:
+    """Zero observations (1, batch, ...) of `observation_spec`, for `init` (prev_action -1)."""
+    out = {k: jnp.zeros((1, batch, *s.shape), s.dtype) for k, s in observation_spec(kind, env).items()}
+    out["prev_action"] = out["prev_action"] - 1
+    return out
+
+
+def init_params(kind: str, config: NetworkConfig, env: EnvConfig, rng: jax.Array) -> tuple[ActorCritic, dict]:
+    """The network of `kind` and freshly initialised parameters for observations of `env`."""
+    net = make_network(kind, config)
+    params = net.init(rng, initial_carry(1, config), dummy_obs(kind, env), jnp.zeros((1, 1), bool))
+    return net, params
+
+
+def check_env_for_kind(kind: str, env: EnvConfig) -> None:
+    """Raise `ConfigError` unless `env` renders RGB-D and provides the oracle map that `kind` reads."""
+    if not env.render:
+        raise ConfigError(f"agent {kind!r} reads RGB-D: the env config needs render=true")
+    want = ORACLE_MAP_OF_KIND[kind]
+    if env.oracle_map != want:
+        raise ConfigError(
+            f"agent {kind!r} needs env oracle_map={want!r}, the env config has {env.oracle_map!r}"
+        )
+
+
+def count_params(params) -> int:
+    """Number of scalars in a parameter pytree."""
+    return int(sum(np.prod(np.shape(x)) for x in jax.tree.leaves(params)))

@@ -1,0 +1,130 @@
+"""The flat agents' networks: shapes, carry resets, parameter counts, jit."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from longhot_mjx.agents.networks import (
+    NetworkConfig,
+    check_env_for_kind,
+    count_params,
+    dummy_obs,
+    init_params,
+    initial_carry,
+    make_network,
+)
+from longhot_mjx.env.config import EnvConfig
+from longhot_mjx.errors import ConfigError
+
+SMALL = NetworkConfig(hidden_size=16, visual_features=24, map_features=20)
+
+
+def random_obs(kind: str, env: EnvConfig, t: int, b: int, seed: int = 0) -> dict[str, jnp.ndarray]:
+    ks = jax.random.split(jax.random.PRNGKey(seed), 6)
+    r, k, s = env.resolution, env.num_objects, env.map_size
+    obs = {
+        "rgb": jax.random.randint(ks[0], (t, b, r, r, 3), 0, 256).astype(jnp.uint8),
+        "depth": jax.random.uniform(ks[1], (t, b, r, r, 1), maxval=5.0),
+        "hand": jax.random.bernoulli(ks[2], 0.5, (t, b, k + 1)).astype(jnp.float32),
+        "goal_state": jax.random.bernoulli(ks[3], 0.5, (t, b, k)).astype(jnp.float32),
+        "prev_action": jax.random.randint(ks[4], (t, b), -1, 5),
+    }
+    if kind == "oraclemap_occ":
+        obs["map"] = jax.random.randint(ks[5], (t, b, s, s, 1), 0, 3)
+    elif kind == "oraclemap_occ_obj":
+        occ = jax.random.randint(ks[5], (t, b, s, s, 1), 0, 3)
+        obj = jax.random.randint(ks[0], (t, b, s, s, 1), 0, 11)
+        obs["map"] = jnp.concatenate([occ, obj], axis=-1)
+    return obs
+
+
+@pytest.mark.parametrize("kind", ["nomap", "oraclemap_occ", "oraclemap_occ_obj"])
+def test_output_shapes_and_jit(kind):
+    env = EnvConfig(num_objects=3, resolution=40, map_size=24)
+    net, params = init_params(kind, SMALL, env, jax.random.PRNGKey(0))
+    t, b = 5, 3
+    obs = random_obs(kind, env, t, b)
+    resets = jnp.zeros((t, b), bool)
+    carry, logits, value = jax.jit(net.apply)(params, initial_carry(b, SMALL), obs, resets)
+    assert carry.shape == (b, 16) and carry.dtype == jnp.float32
+    assert logits.shape == (t, b, 5) and value.shape == (t, b)
+    assert np.all(np.isfinite(logits)) and np.all(np.isfinite(value))
+
+
+def test_reset_flag_zeroes_the_carry():
+    env = EnvConfig(num_objects=2, resolution=36)
+    net, params = init_params("nomap", SMALL, env, jax.random.PRNGKey(1))
+    apply = jax.jit(net.apply)
+    obs = random_obs("nomap", env, 4, 2, seed=3)
+    busy = jax.random.normal(jax.random.PRNGKey(2), (2, 16))
+    # A reset at t=0 makes the outputs independent of the incoming carry ...
+    r0 = jnp.zeros((4, 2), bool).at[0].set(True)
+    a = apply(params, busy, obs, r0)
+    z = apply(params, jnp.zeros((2, 16)), obs, r0)
+    np.testing.assert_allclose(a[1], z[1], atol=1e-6)
+    np.testing.assert_allclose(a[0], z[0], atol=1e-6)
+    # ... without one the carry matters.
+    n = apply(params, busy, obs, jnp.zeros((4, 2), bool))
+    assert np.max(np.abs(n[1][0] - z[1][0])) > 1e-6
+    # A reset at t=2 of world 1 only: steps 2.. of world 1 equal a fresh run from step 2; world 0 untouched.
+    r2 = jnp.zeros((4, 2), bool).at[2, 1].set(True)
+    m = apply(params, busy, obs, r2)
+    fresh = net.apply(
+        params, busy, jax.tree.map(lambda x: x[2:], obs), jnp.zeros((2, 2), bool).at[0].set(True)
+    )
+    np.testing.assert_allclose(m[1][2:, 1], fresh[1][:, 1], atol=1e-6)
+    np.testing.assert_allclose(m[1][:, 0], n[1][:, 0], atol=1e-6)
+    assert np.max(np.abs(m[1][2:, 1] - n[1][2:, 1])) > 1e-6
+
+
+def _gru(inputs: int, hidden: int) -> int:
+    # flax GRUCell: input kernels+biases for r, z, n; hidden kernels for r, z (no bias) and n (bias).
+    return 3 * (inputs * hidden + hidden) + 3 * hidden * hidden + hidden
+
+
+def test_parameter_counts_match_the_architecture():
+    env = EnvConfig(num_objects=4, resolution=64, map_size=64)
+    cfg = NetworkConfig()
+    conv = (8 * 8 * 4 * 32 + 32) + (4 * 4 * 32 * 64 + 64) + (3 * 3 * 64 * 32 + 32)
+    visual = conv + 4 * 4 * 32 * 512 + 512  # 64 -> 15 -> 6 -> 4
+    state = (5 * 32 + 32) + (4 * 32 + 32) + 6 * 32
+    heads = (512 * 5 + 5) + (512 + 1)
+    nomap = visual + state + _gru(512 + 96, 512) + heads
+
+    def shapes(kind):
+        return jax.eval_shape(lambda k: init_params(kind, cfg, env, k)[1], jax.random.PRNGKey(0))
+
+    p = shapes("nomap")
+    assert count_params(p) == nomap
+    mconv = (4 * 4 * 16 * 32 + 32) + (3 * 3 * 32 * 64 + 64) + (2 * 2 * 64 * 32 + 32)
+    occ_map = 3 * 16 + mconv + 18 * 18 * 32 * 256 + 256  # 64 -> 21 -> 19 -> 18
+    occ = visual + state + occ_map + _gru(512 + 96 + 256, 512) + heads
+    p = shapes("oraclemap_occ")
+    assert count_params(p) == occ
+    mconv2 = mconv + 4 * 4 * 16 * 32
+    obj_map = 3 * 16 + 11 * 16 + mconv2 + 18 * 18 * 32 * 256 + 256
+    p = shapes("oraclemap_occ_obj")
+    assert count_params(p) == visual + state + obj_map + _gru(512 + 96 + 256, 512) + heads
+    assert 1e6 < nomap < 5e6
+
+
+def test_bad_kind_and_inputs_raise():
+    with pytest.raises(ConfigError, match="unknown network kind"):
+        make_network("projneuralmap")
+    env = EnvConfig(num_objects=2, resolution=16)
+    with pytest.raises(ConfigError, match="too small"):
+        init_params("nomap", NetworkConfig(hidden_size=8), env, jax.random.PRNGKey(0))
+    same = NetworkConfig(hidden_size=8, cnn_padding="SAME")
+    net, p = init_params("nomap", same, env, jax.random.PRNGKey(0))
+    assert net.apply(p, initial_carry(1, same), dummy_obs("nomap", env), jnp.ones((1, 1), bool))[1].shape == (
+        1,
+        1,
+        5,
+    )
+    with pytest.raises(ConfigError, match="oracle_map"):
+        check_env_for_kind("oraclemap_occ", EnvConfig(num_objects=2))
+    with pytest.raises(ConfigError, match="render"):
+        check_env_for_kind("nomap", EnvConfig(num_objects=2, render=False))
