@@ -31,11 +31,8 @@ def run(args: argparse.Namespace) -> int:
         dataset_path(out / "episodes", "test"), episodes, meta_for(episodes, "test", "default", 4, 0)
     )
     print(f"wrote {len(episodes)} default test episodes to {path}")
-    show.run(
-        argparse.Namespace(
-            episode_file=str(path), index=0, out=str(out / "episode_0"), size=256, pixels_per_metre=20.0
-        )
-    )
+    pictures = show.write_episode_pictures(episodes[0], out / "episode_0")
+    print(f"episode {episodes[0].episode_id}: wrote " + ", ".join(map(str, pictures)))
     doc = evaluate_episodes(
         "scripted",
         episodes,

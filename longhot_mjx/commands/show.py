@@ -74,22 +74,17 @@ def _write_png(path: Path, rgb_or_grey: np.ndarray) -> None:
     os.replace(tmp, path)
 
 
-def run(args: argparse.Namespace) -> int:
-    from longhot_mjx.scenes.dataset import load_dataset
+def write_episode_pictures(ep, out: Path, size: int = 256, pixels_per_metre: float = 20.0) -> list[Path]:
+    """Validate `ep` in its scene and write ``topdown.png``, ``rgb.png`` and ``depth.png`` into `out`."""
+    from longhot_mjx.scenes.episodes import validate_episode
     from longhot_mjx.scenes.objects import TARGET_RGB
     from longhot_mjx.scenes.splits import load_grid, load_plan
     from longhot_mjx.viz.topdown import draw_topdown
 
-    if not 16 <= args.size <= 256:
-        raise EpisodeError(f"--size must be in 16..256, got {args.size}")
-    data = load_dataset(args.episode_file, validate=False)
-    if not 0 <= args.index < len(data):
-        raise EpisodeError(f"{args.episode_file}: --index {args.index} is outside 0..{len(data) - 1}")
-    ep = data[args.index]
+    if not 16 <= size <= 256:
+        raise EpisodeError(f"--size must be in 16..256, got {size}")
     plan = load_plan(ep.scene_family, ep.scene_seed)
     grid = load_grid(ep.scene_family, ep.scene_seed)
-    from longhot_mjx.scenes.episodes import validate_episode
-
     validate_episode(ep, grid)
     top = draw_topdown(
         plan,
@@ -100,17 +95,29 @@ def run(args: argparse.Namespace) -> int:
         container=ep.container,
         start=(float(ep.start_position[0]), float(ep.start_position[1]), ep.start_yaw),
         path=reference_path(grid, ep),
-        pixels_per_metre=args.pixels_per_metre,
+        pixels_per_metre=pixels_per_metre,
     )
-    rgb, depth, max_depth = render_start_view(ep, args.size)
+    rgb, depth, max_depth = render_start_view(ep, size)
     grey = np.round(np.clip(depth / max_depth, 0.0, 1.0) * 255).astype(np.uint8)
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    _write_png(out / "topdown.png", top)
-    _write_png(out / "rgb.png", rgb)
-    _write_png(out / "depth.png", grey)
+    paths = [out / "topdown.png", out / "rgb.png", out / "depth.png"]
+    for path, img in zip(paths, (top, rgb, grey), strict=True):
+        _write_png(path, img)
+    return paths
+
+
+def run(args: argparse.Namespace) -> int:
+    from longhot_mjx.scenes.dataset import load_dataset
+
+    if not 16 <= args.size <= 256:
+        raise EpisodeError(f"--size must be in 16..256, got {args.size}")
+    data = load_dataset(args.episode_file, validate=False)
+    if not 0 <= args.index < len(data):
+        raise EpisodeError(f"{args.episode_file}: --index {args.index} is outside 0..{len(data) - 1}")
+    ep = data[args.index]
+    paths = write_episode_pictures(ep, Path(args.out), args.size, args.pixels_per_metre)
     print(
         f"episode {ep.episode_id} ({ep.scene_id}, G_ref {ep.g_ref:.2f} m): wrote "
-        f"{out / 'topdown.png'}, {out / 'rgb.png'}, {out / 'depth.png'}"
+        + ", ".join(map(str, paths))
     )
     return 0

@@ -1,0 +1,119 @@
+"""`longhot evaluate` and `longhot demo` end to end on a few episodes: files, schema, determinism, errors."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from longhot_mjx import cli
+from longhot_mjx.env.metrics import METRIC_NAMES
+
+
+def read(path):
+    return json.loads(path.read_text())
+
+
+def check_doc(doc, method, n):
+    assert doc["method"] == method and doc["episodes"] == n and len(doc["records"]) == n
+    assert doc["commit"] and doc["device"].startswith(("CPU", "GPU"))
+    for k in METRIC_NAMES:
+        lo, hi = doc[k]["ci95"]
+        assert lo <= doc[k]["mean"] <= hi
+        if k != "energy":
+            assert 0.0 <= lo and hi <= 1.0
+
+
+def test_evaluate_scripted_is_deterministic(tmp_path, capsys):
+    argv = ["evaluate", "--method", "scripted", "--split", "test", "--episodes", "3", "--workers", "1"]
+    assert cli.main([*argv, "--out", str(tmp_path / "a")]) == 0
+    assert cli.main([*argv, "--out", str(tmp_path / "b")]) == 0
+    a, b = read(tmp_path / "a" / "metrics.json"), read(tmp_path / "b" / "metrics.json")
+    check_doc(a, "scripted", 3)
+    assert a["records"] == b["records"]
+    assert a["success"]["mean"] == 1.0  # the ground-truth agent solves these
+    assert "Success" in capsys.readouterr().out
+
+
+def test_evaluate_from_file_with_overrides(tmp_path):
+    assert (
+        cli.main(
+            [
+                "generate",
+                "--split",
+                "val",
+                "--level",
+                "default",
+                "--episodes",
+                "2",
+                "--objects",
+                "2",
+                "--out",
+                str(tmp_path),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    f = tmp_path / "val" / "val.json.gz"
+    out = tmp_path / "ev"
+    assert (
+        cli.main(
+            [
+                "evaluate",
+                "--method",
+                "scripted",
+                "--episodes-file",
+                str(f),
+                "--set",
+                "max_steps=5",
+                "--workers",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    doc = read(out / "metrics.json")
+    check_doc(doc, "scripted", 2)
+    assert doc["env_config"]["max_steps"] == 5 and doc["env_config"]["num_objects"] == 2
+    assert all(r["steps"] == 5 and r["success"] == 0.0 for r in doc["records"])
+
+
+def test_evaluate_rejects_bad_input(tmp_path, capsys):
+    bad = tmp_path / "bad.json.gz"
+    bad.write_bytes(b"not gzip")
+    assert (
+        cli.main(["evaluate", "--method", "scripted", "--episodes-file", str(bad), "--out", str(tmp_path)])
+        == 2
+    )
+    assert "bad.json.gz" in capsys.readouterr().err
+    assert (
+        cli.main(
+            [
+                "evaluate",
+                "--method",
+                "scripted",
+                "--split",
+                "test",
+                "--episodes",
+                "1",
+                "--set",
+                "max_step=3",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 2
+    )
+    assert "max_step" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["evaluate", "--method", "nope", "--split", "test", "--out", str(tmp_path)])
+
+
+def test_demo_writes_pictures_and_metrics(tmp_path):
+    assert cli.main(["demo", "--out", str(tmp_path), "--episodes", "2", "--workers", "1"]) == 0
+    for name in ("topdown.png", "rgb.png", "depth.png"):
+        assert (tmp_path / "episode_0" / name).stat().st_size > 0
+    check_doc(read(tmp_path / "metrics.json"), "scripted", 2)
