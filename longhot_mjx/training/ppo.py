@@ -1,0 +1,348 @@
+"""Recurrent PPO for the flat agents: rollout, GAE and minibatch updates as one jitted step.
+
+`make_train(config, env)` gives a `Trainer`:
+
+  init(rng) -> RunnerState                      params, optimiser state, env batch, GRU carry, counters
+  update(runner) -> (RunnerState, metrics)      jitted: a `num_steps` rollout over `num_envs` worlds
+                                                (`lax.scan`), GAE, `update_epochs` x `num_minibatches`
+                                                Adam steps on minibatches of whole worlds
+  train(rng, num_updates=None, callback=None)   host loop over `update` (steps/s measured here); a later
+                                                caller may checkpoint the `RunnerState` between updates
+  train_scan(rng)                               every update inside one `lax.scan` (no host logging)
+
+Per-update metrics (float32 scalars): ``episodes`` finished in the rollout, their mean ``episode_return``
+and ``success`` (and the other episode metrics of SPEC §6), ``env_steps`` so far, the loss terms, and, from
+`train`, ``steps_per_second``. The learning rate and the clip range decay linearly to zero over
+``total_env_steps`` when ``anneal_lr`` / ``anneal_clip`` are set (MultiON's linear decays).
+
+`train` and `load_train_config` are host code; `init`, `update` and `train_scan` are jittable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from collections.abc import Callable, Iterable
+from typing import Any, Literal
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from brax.envs.base import Env, State
+from flax import struct
+
+from longhot_mjx.agents.networks import NetworkConfig, check_env_for_kind, initial_carry, make_network
+from longhot_mjx.env.metrics import METRIC_NAMES
+from longhot_mjx.env.transport import TransportEnv
+from longhot_mjx.env.wrappers import make_batched_env
+from longhot_mjx.errors import ConfigError
+from longhot_mjx.training.losses import categorical_log_prob, gae, ppo_loss
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Recurrent PPO run: agent, task source and hyper-parameters (MultiON's values, SPEC §7, as defaults)."""
+
+    agent: Literal["nomap", "oraclemap_occ", "oraclemap_occ_obj"] = "nomap"
+    network: NetworkConfig = dataclasses.field(default_factory=NetworkConfig)
+    #: Env config YAML (None: the packaged configs/env/transport.yaml) and dotted overrides on top of it.
+    env_config: str | None = None
+    env_overrides: tuple[str, ...] = ()
+    #: Training episodes: `sample_episodes(split, level, num_episodes, K, episode_seed)`.
+    split: str = "train"
+    level: str = "default"
+    num_episodes: int = 1000
+    episode_seed: int = 0
+    seed: int = 0
+    num_envs: int = 64
+    num_steps: int = 128
+    total_env_steps: int = 40_000_000
+    update_epochs: int = 2
+    num_minibatches: int = 4
+    lr: float = 2.5e-4
+    adam_eps: float = 1e-5
+    anneal_lr: bool = True
+    clip_eps: float = 0.2
+    anneal_clip: bool = True
+    clip_value: bool = True
+    normalize_advantages: bool = True
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    ent_coef: float = 0.01
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.2
+
+    def __post_init__(self) -> None:
+        for name in ("num_envs", "num_steps", "total_env_steps", "update_epochs", "num_minibatches"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.num_envs % self.num_minibatches:
+            raise ValueError(
+                f"num_envs ({self.num_envs}) must be a multiple of num_minibatches ({self.num_minibatches})"
+            )
+        if self.total_env_steps < self.num_envs * self.num_steps:
+            raise ValueError(
+                f"total_env_steps ({self.total_env_steps}) is less than one rollout "
+                f"(num_envs x num_steps = {self.num_envs * self.num_steps})"
+            )
+        if not (0 < self.gamma <= 1 and 0 <= self.gae_lambda <= 1):
+            raise ValueError("gamma must be in (0, 1] and gae_lambda in [0, 1]")
+        if self.lr <= 0 or self.clip_eps <= 0 or self.max_grad_norm <= 0:
+            raise ValueError("lr, clip_eps and max_grad_norm must be positive")
+
+    @property
+    def num_updates(self) -> int:
+        """PPO updates in the run: total_env_steps // (num_envs * num_steps)."""
+        return self.total_env_steps // (self.num_envs * self.num_steps)
+
+
+def load_train_config(path: str | os.PathLike | None = None, overrides: Iterable[str] = ()) -> TrainConfig:
+    """A `TrainConfig` from a YAML file (e.g. ``configs/train/nomap.yaml``) and dotted overrides (host)."""
+    from longhot_mjx.config import load_config
+
+    return load_config(TrainConfig, path, overrides)
+
+
+@struct.dataclass
+class RunnerState:
+    """Everything a run carries from one update to the next (a pytree; B = num_envs, H = hidden size).
+
+    Attributes:
+      params, opt_state: network parameters and the optax state.
+      env_state: the batched brax `State` (B worlds).
+      carry: float32 (B, H) GRU state before ``env_state.obs``.
+      resets: bool (B,) True where ``env_state.obs`` starts an episode.
+      episode_return: float32 (B,) return so far of each world's current episode.
+      rng: the run's PRNG key.
+      update: int32 () updates done.
+    """
+
+    params: Any
+    opt_state: Any
+    env_state: State
+    carry: jnp.ndarray
+    resets: jnp.ndarray
+    episode_return: jnp.ndarray
+    rng: jax.Array
+    update: jnp.ndarray
+
+
+@struct.dataclass
+class Transition:
+    """One rollout step of B worlds (time axis added by the scan)."""
+
+    obs: dict[str, jnp.ndarray]
+    resets: jnp.ndarray
+    action: jnp.ndarray
+    log_prob: jnp.ndarray
+    value: jnp.ndarray
+    reward: jnp.ndarray
+    done: jnp.ndarray
+    episode_return: jnp.ndarray
+    episode_metrics: dict[str, jnp.ndarray]
+
+
+@dataclasses.dataclass(frozen=True)
+class Trainer:
+    """The functions of one run (see the module docstring)."""
+
+    config: TrainConfig
+    network: nn.Module
+    env: Env
+    init: Callable[[jax.Array], RunnerState]
+    update: Callable[[RunnerState], tuple[RunnerState, dict[str, jnp.ndarray]]]
+    train_scan: Callable[[jax.Array], tuple[RunnerState, dict[str, jnp.ndarray]]]
+
+    def train(
+        self,
+        rng: jax.Array,
+        num_updates: int | None = None,
+        callback: Callable[[int, dict[str, float]], None] | None = None,
+        runner: RunnerState | None = None,
+    ) -> tuple[RunnerState, list[dict[str, float]]]:
+        """Host loop: `num_updates` (default: the run's) calls of `update`, from `runner` or `init(rng)`."""
+        runner = self.init(rng) if runner is None else runner
+        n = self.config.num_updates if num_updates is None else num_updates
+        history: list[dict[str, float]] = []
+        for _ in range(n):
+            t0 = time.perf_counter()
+            runner, metrics = self.update(runner)
+            metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
+            metrics["steps_per_second"] = (
+                self.config.num_envs * self.config.num_steps / (time.perf_counter() - t0)
+            )
+            history.append(metrics)
+            if callback is not None:
+                callback(int(metrics["update"]), metrics)
+        return runner, history
+
+    __call__ = train
+
+
+def make_optimizer(config: TrainConfig) -> optax.GradientTransformation:
+    """Adam with gradient-norm clipping and (optionally) a linear learning-rate decay to zero."""
+    steps = config.num_updates * config.update_epochs * config.num_minibatches
+    lr = optax.linear_schedule(config.lr, 0.0, steps) if config.anneal_lr else config.lr
+    return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), optax.adam(lr, eps=config.adam_eps))
+
+
+def make_train(config: TrainConfig, env: Env) -> Trainer:
+    """A `Trainer` of `config.agent` on `env` (one unbatched world: `TransportEnv`; batched here)."""
+    if config.agent not in ("nomap", "oraclemap_occ", "oraclemap_occ_obj"):
+        raise ConfigError(f"unknown agent {config.agent!r}")
+    benv = make_batched_env(env, config.num_envs)
+    net = make_network(config.agent, config.network)
+    tx = make_optimizer(config)
+    b, t, m = config.num_envs, config.num_steps, config.num_minibatches
+
+    def init(rng: jax.Array) -> RunnerState:
+        rng, k_params, k_env = jax.random.split(rng, 3)
+        env_state = benv.reset(jax.random.split(k_env, b))
+        params = net.init(
+            k_params,
+            initial_carry(b, config.network),
+            jax.tree.map(lambda x: x[None], env_state.obs),
+            jnp.ones((1, b), bool),
+        )
+        return RunnerState(
+            params=params,
+            opt_state=tx.init(params),
+            env_state=env_state,
+            carry=initial_carry(b, config.network),
+            resets=jnp.ones((b,), bool),
+            episode_return=jnp.zeros((b,), jnp.float32),
+            rng=rng,
+            update=jnp.zeros((), jnp.int32),
+        )
+
+    def rollout_step(runner: RunnerState, _) -> tuple[RunnerState, Transition]:
+        rng, key = jax.random.split(runner.rng)
+        obs = runner.env_state.obs
+        carry, logits, value = net.apply(
+            runner.params, runner.carry, jax.tree.map(lambda x: x[None], obs), runner.resets[None]
+        )
+        action = jax.random.categorical(key, logits[0]).astype(jnp.int32)
+        state = benv.step(runner.env_state, action)
+        done = state.done.astype(bool)
+        ep_return = runner.episode_return + state.reward
+        tr = Transition(
+            obs=obs,
+            resets=runner.resets,
+            action=action,
+            log_prob=categorical_log_prob(logits[0], action),
+            value=value[0],
+            reward=state.reward,
+            done=state.done,
+            episode_return=ep_return,
+            episode_metrics={k: state.info["episode_metrics"][k] for k in METRIC_NAMES},
+        )
+        runner = runner.replace(
+            env_state=state,
+            carry=carry,
+            resets=done,
+            episode_return=jnp.where(done, 0.0, ep_return),
+            rng=rng,
+        )
+        return runner, tr
+
+    def loss_fn(params, carry0, batch: Transition, adv, ret, clip_eps):
+        _, logits, values = net.apply(params, carry0, batch.obs, batch.resets)
+        return ppo_loss(
+            logits,
+            values,
+            batch.action,
+            batch.log_prob,
+            batch.value,
+            adv,
+            ret,
+            clip_eps,
+            config.vf_coef,
+            config.ent_coef,
+            config.clip_value,
+            config.normalize_advantages,
+        )
+
+    grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
+
+    def update(runner: RunnerState) -> tuple[RunnerState, dict[str, jnp.ndarray]]:
+        carry0 = runner.carry
+        runner, traj = jax.lax.scan(rollout_step, runner, None, t)
+        _, _, last_value = net.apply(
+            runner.params,
+            runner.carry,
+            jax.tree.map(lambda x: x[None], runner.env_state.obs),
+            runner.resets[None],
+        )
+        adv, ret = gae(traj.reward, traj.value, traj.done, last_value[0], config.gamma, config.gae_lambda)
+        frac = 1.0 - runner.update.astype(jnp.float32) / config.num_updates
+        clip_eps = config.clip_eps * frac if config.anneal_clip else config.clip_eps
+
+        def epoch(state, key):
+            params, opt_state = state
+            perm = jax.random.permutation(key, b).reshape(m, b // m)
+
+            def minibatch(state, idx):
+                params, opt_state = state
+                take = lambda x: jnp.take(x, idx, axis=1)  # noqa: E731
+                (loss, aux), grads = grad_fn(
+                    params, carry0[idx], jax.tree.map(take, traj), take(adv), take(ret), clip_eps
+                )
+                updates, opt_state = tx.update(grads, opt_state, params)
+                params = optax.apply_updates(params, updates)
+                aux = dict(aux, loss=loss, grad_norm=optax.tree.norm(grads))
+                return (params, opt_state), aux
+
+            return jax.lax.scan(minibatch, (params, opt_state), perm)
+
+        rng, key = jax.random.split(runner.rng)
+        (params, opt_state), aux = jax.lax.scan(
+            epoch, (runner.params, runner.opt_state), jax.random.split(key, config.update_epochs)
+        )
+        runner = runner.replace(params=params, opt_state=opt_state, rng=rng, update=runner.update + 1)
+
+        done = traj.done
+        episodes = done.sum()
+        denom = jnp.maximum(episodes, 1.0)
+        metrics = {k: v.mean() for k, v in aux.items()}
+        metrics["episodes"] = episodes
+        metrics["episode_return"] = (traj.episode_return * done).sum() / denom
+        for k in METRIC_NAMES:
+            metrics[k] = (traj.episode_metrics[k] * done).sum() / denom
+        metrics["reward_per_step"] = traj.reward.mean()
+        metrics["env_steps"] = (runner.update * (b * t)).astype(jnp.float32)
+        metrics["update"] = runner.update.astype(jnp.float32)
+        metrics["clip_eps"] = jnp.asarray(clip_eps, jnp.float32)
+        return runner, metrics
+
+    update_jit = jax.jit(update)
+
+    def train_scan(rng: jax.Array) -> tuple[RunnerState, dict[str, jnp.ndarray]]:
+        return jax.lax.scan(lambda r, _: update(r), init(rng), None, config.num_updates)
+
+    return Trainer(
+        config=config, network=net, env=benv, init=jax.jit(init), update=update_jit, train_scan=train_scan
+    )
+
+
+def build_env(config: TrainConfig) -> TransportEnv:
+    """The training env of `config` (host): its env config, episodes sampled and pooled, agent checked."""
+    from longhot_mjx.env.config import load_env_config
+    from longhot_mjx.env.pool import build_pool
+    from longhot_mjx.scenes.episodes import sample_episodes
+
+    env_config = load_env_config(config.env_config, config.env_overrides)
+    check_env_for_kind(config.agent, env_config)
+    episodes = sample_episodes(
+        config.split, config.level, config.num_episodes, env_config.num_objects, config.episode_seed
+    )
+    return TransportEnv(build_pool(episodes), env_config)
+
+
+def mean_return(history: list[dict[str, float]]) -> float:
+    """Mean episode return over updates, weighted by the episodes each finished (NaN if none did)."""
+    n = np.array([h["episodes"] for h in history])
+    r = np.array([h["episode_return"] for h in history])
+    return float((n * r).sum() / n.sum()) if n.sum() > 0 else float("nan")
