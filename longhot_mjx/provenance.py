@@ -12,7 +12,14 @@ import longhot_mjx
 
 @functools.lru_cache(maxsize=1)
 def commit() -> str:
-    """The git commit of the package's checkout (``+dirty`` with uncommitted changes), or the version."""
+    """The git commit of the package's checkout (``+dirty`` with uncommitted changes), or the version.
+
+    ``LONGHOT_COMMIT`` overrides it, for copies of the tree that carry no git metadata.
+    """
+    import os
+
+    if os.environ.get("LONGHOT_COMMIT"):
+        return os.environ["LONGHOT_COMMIT"]
     root = Path(longhot_mjx.__file__).resolve().parent.parent
     try:
         sha = subprocess.run(
