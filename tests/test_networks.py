@@ -15,6 +15,7 @@ from longhot_mjx.agents.networks import (
     init_params,
     initial_carry,
     make_network,
+    random_params,
 )
 from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.errors import ConfigError
@@ -23,28 +24,31 @@ SMALL = NetworkConfig(hidden_size=16, visual_features=24, map_features=20)
 
 
 def random_obs(kind: str, env: EnvConfig, t: int, b: int, seed: int = 0) -> dict[str, jnp.ndarray]:
-    ks = jax.random.split(jax.random.PRNGKey(seed), 6)
+    """Random observations (T, B, ...) of the shapes and dtypes the transport env gives agent `kind`."""
+    rng = np.random.default_rng(seed)
     r, k, s = env.resolution, env.num_objects, env.map_size
     obs = {
-        "rgb": jax.random.randint(ks[0], (t, b, r, r, 3), 0, 256).astype(jnp.uint8),
-        "depth": jax.random.uniform(ks[1], (t, b, r, r, 1), maxval=5.0),
-        "hand": jax.random.bernoulli(ks[2], 0.5, (t, b, k + 1)).astype(jnp.float32),
-        "goal_state": jax.random.bernoulli(ks[3], 0.5, (t, b, k)).astype(jnp.float32),
-        "prev_action": jax.random.randint(ks[4], (t, b), -1, 5),
+        "rgb": rng.integers(0, 256, (t, b, r, r, 3)).astype(np.uint8),
+        "depth": rng.uniform(0.0, 5.0, (t, b, r, r, 1)).astype(np.float32),
+        "hand": (rng.random((t, b, k + 1)) < 0.5).astype(np.float32),
+        "goal_state": (rng.random((t, b, k)) < 0.5).astype(np.float32),
+        "prev_action": rng.integers(-1, 5, (t, b)).astype(np.int32),
     }
-    if kind == "oraclemap_occ":
-        obs["map"] = jax.random.randint(ks[5], (t, b, s, s, 1), 0, 3)
-    elif kind == "oraclemap_occ_obj":
-        occ = jax.random.randint(ks[5], (t, b, s, s, 1), 0, 3)
-        obj = jax.random.randint(ks[0], (t, b, s, s, 1), 0, 11)
-        obs["map"] = jnp.concatenate([occ, obj], axis=-1)
-    return obs
+    if kind != "nomap":
+        maps = [rng.integers(0, 3, (t, b, s, s, 1))]
+        if kind == "oraclemap_occ_obj":
+            maps.append(rng.integers(0, 11, (t, b, s, s, 1)))
+        obs["map"] = np.concatenate(maps, axis=-1).astype(np.int32)
+    return {key: jnp.asarray(v) for key, v in obs.items()}
 
 
 @pytest.mark.parametrize("kind", ["nomap", "oraclemap_occ", "oraclemap_occ_obj"])
 def test_output_shapes_and_jit(kind):
     env = EnvConfig(num_objects=3, resolution=40, map_size=24)
-    net, params = init_params(kind, SMALL, env, jax.random.PRNGKey(0))
+    if kind == "nomap":  # one real init; the others get noise of the same shapes (init is slow to compile)
+        net, params = init_params(kind, SMALL, env, jax.random.PRNGKey(0))
+    else:
+        net, params = make_network(kind, SMALL), random_params(kind, SMALL, env)
     t, b = 5, 3
     obs = random_obs(kind, env, t, b)
     resets = jnp.zeros((t, b), bool)
@@ -56,10 +60,10 @@ def test_output_shapes_and_jit(kind):
 
 def test_reset_flag_zeroes_the_carry():
     env = EnvConfig(num_objects=2, resolution=36)
-    net, params = init_params("nomap", SMALL, env, jax.random.PRNGKey(1))
+    net, params = make_network("nomap", SMALL), random_params("nomap", SMALL, env, seed=1)
     apply = jax.jit(net.apply)
     obs = random_obs("nomap", env, 4, 2, seed=3)
-    busy = jax.random.normal(jax.random.PRNGKey(2), (2, 16))
+    busy = jnp.asarray(np.random.default_rng(2).standard_normal((2, 16)), jnp.float32)
     # A reset at t=0 makes the outputs independent of the incoming carry ...
     r0 = jnp.zeros((4, 2), bool).at[0].set(True)
     a = apply(params, busy, obs, r0)
@@ -118,7 +122,7 @@ def test_bad_kind_and_inputs_raise():
     with pytest.raises(ConfigError, match="too small"):
         init_params("nomap", NetworkConfig(hidden_size=8), env, jax.random.PRNGKey(0))
     same = NetworkConfig(hidden_size=8, cnn_padding="SAME")
-    net, p = init_params("nomap", same, env, jax.random.PRNGKey(0))
+    net, p = make_network("nomap", same), random_params("nomap", same, env)
     assert net.apply(p, initial_carry(1, same), dummy_obs("nomap", env), jnp.ones((1, 1), bool))[1].shape == (
         1,
         1,

@@ -197,6 +197,15 @@ def init_params(kind: str, config: NetworkConfig, env: EnvConfig, rng: jax.Array
     return net, params
 
 
+def random_params(
+    kind: str, config: NetworkConfig, env: EnvConfig, seed: int = 0, scale: float = 0.1
+) -> dict:
+    """Parameters of the right shapes filled with seeded normal noise, without running `init` (tests)."""
+    shapes = jax.eval_shape(lambda k: init_params(kind, config, env, k)[1], jax.random.PRNGKey(0))
+    rng = np.random.default_rng(seed)
+    return jax.tree.map(lambda s: jnp.asarray(scale * rng.standard_normal(s.shape), s.dtype), shapes)
+
+
 def check_env_for_kind(kind: str, env: EnvConfig) -> None:
     """Raise `ConfigError` unless `env` renders RGB-D and provides the oracle map that `kind` reads."""
     if not env.render:

@@ -1,0 +1,218 @@
+"""Checkpoints of the flat agents: orbax arrays with the run's configs as JSON beside them (host-only).
+
+A checkpoint is a folder:
+
+  meta.json           {"format": 1, "agent": kind, "step": updates done, "env_steps": int}
+  train_config.json   the full `TrainConfig` (`config.to_dict`)
+  env_config.json     the full `EnvConfig`
+  params/             orbax: the network parameters
+  opt_state/          orbax: the optax state (for resuming)
+
+`save_checkpoint` writes everything into a temporary sibling folder and renames it into place, so a folder
+that exists is complete. `load_policy` rebuilds the network from the folder alone. Nothing is unpickled:
+the configs are JSON, the arrays orbax's tensorstore format. Every problem raises `CheckpointError`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import orbax.checkpoint as ocp
+
+from longhot_mjx.agents.networks import (
+    KINDS,
+    ActorCritic,
+    NetworkConfig,
+    init_params,
+    initial_carry,
+    make_network,
+)
+from longhot_mjx.config import config_from_dict, save_config_json
+from longhot_mjx.env.config import EnvConfig
+from longhot_mjx.errors import CheckpointError, LongHotError
+from longhot_mjx.training.ppo import TrainConfig, make_optimizer
+
+FORMAT = 1
+FILES = ("meta.json", "train_config.json", "env_config.json", "params", "opt_state")
+
+
+def save_checkpoint(
+    path: str | os.PathLike,
+    params: Any,
+    opt_state: Any,
+    step: int,
+    train_config: TrainConfig,
+    env_config: EnvConfig,
+) -> Path:
+    """Write a checkpoint folder at `path` (replacing one that is there); returns its path."""
+    path = Path(path).absolute()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    try:
+        ckpt = ocp.StandardCheckpointer()
+        ckpt.save(tmp / "params", params)
+        ckpt.save(tmp / "opt_state", opt_state)
+        ckpt.wait_until_finished()
+        save_config_json(train_config, tmp / "train_config.json")
+        save_config_json(env_config, tmp / "env_config.json")
+        meta = {
+            "format": FORMAT,
+            "agent": train_config.agent,
+            "step": int(step),
+            "env_steps": int(step) * train_config.num_envs * train_config.num_steps,
+        }
+        (tmp / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
+        if path.exists():
+            old = path.with_name(f".{path.name}.old")
+            shutil.rmtree(old, ignore_errors=True)
+            os.replace(path, old)
+            os.replace(tmp, path)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, path)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return path
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        raise CheckpointError(f"{path.parent}: not a checkpoint, {path.name} is missing")
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise CheckpointError(f"{path}: corrupt checkpoint file ({err})") from err
+    if not isinstance(data, dict):
+        raise CheckpointError(f"{path}: corrupt checkpoint file (expected a JSON object)")
+    return data
+
+
+@dataclasses.dataclass(frozen=True)
+class CheckpointInfo:
+    """What a checkpoint folder says about itself."""
+
+    path: Path
+    agent: str
+    step: int
+    env_steps: int
+    train_config: TrainConfig
+    env_config: EnvConfig
+
+
+def read_checkpoint_info(path: str | os.PathLike, kind: str | None = None) -> CheckpointInfo:
+    """Read and check the JSON side of a checkpoint (`kind`: the agent it must hold, if given)."""
+    path = Path(path).absolute()
+    if not path.is_dir():
+        raise CheckpointError(f"{path}: no checkpoint folder there")
+    for name in ("params", "opt_state"):
+        if not (path / name).is_dir():
+            raise CheckpointError(f"{path}: not a complete checkpoint, {name}/ is missing")
+    meta = _read_json(path / "meta.json")
+    if meta.get("format") != FORMAT:
+        raise CheckpointError(
+            f"{path}: checkpoint format {meta.get('format')!r}, this version reads {FORMAT}"
+        )
+    agent = meta.get("agent")
+    if agent not in KINDS:
+        raise CheckpointError(f"{path}/meta.json: unknown agent {agent!r}; known: {', '.join(KINDS)}")
+    if kind is not None and agent != kind:
+        raise CheckpointError(f"{path}: checkpoint holds a {agent!r} agent, not {kind!r}")
+    try:
+        train = config_from_dict(
+            TrainConfig, _read_json(path / "train_config.json"), str(path / "train_config.json")
+        )
+        env = config_from_dict(EnvConfig, _read_json(path / "env_config.json"), str(path / "env_config.json"))
+    except LongHotError as err:
+        raise CheckpointError(f"{path}: mismatched checkpoint config ({err})") from err
+    if train.agent != agent:
+        raise CheckpointError(
+            f"{path}: meta.json says agent {agent!r}, train_config.json says {train.agent!r}"
+        )
+    step = meta.get("step")
+    if not isinstance(step, int) or step < 0:
+        raise CheckpointError(f"{path}/meta.json: step must be a non-negative integer, got {step!r}")
+    return CheckpointInfo(path, agent, step, int(meta.get("env_steps", 0)), train, env)
+
+
+def _restore(path: Path, target: Any) -> Any:
+    abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(jnp.shape(x), jnp.result_type(x)), target)
+    try:
+        restored = ocp.StandardCheckpointer().restore(path, abstract)
+    except Exception as err:  # orbax raises many kinds for unreadable or mismatched arrays
+        raise CheckpointError(
+            f"{path}: corrupt or mismatched checkpoint arrays ({type(err).__name__}: {err})"
+        ) from err
+    shapes = lambda t: jax.tree.map(lambda x: (tuple(jnp.shape(x)), str(jnp.result_type(x))), t)  # noqa: E731
+    if jax.tree.structure(restored) != jax.tree.structure(target) or shapes(restored) != shapes(target):
+        raise CheckpointError(f"{path}: checkpoint arrays do not match the network of its config")
+    return restored
+
+
+def _param_template(info: CheckpointInfo) -> Any:
+    net = info.train_config.network
+    return jax.eval_shape(
+        lambda k: init_params(info.agent, net, info.env_config, k)[1], jax.random.PRNGKey(0)
+    )
+
+
+def load_train_state(path: str | os.PathLike, kind: str | None = None) -> tuple[CheckpointInfo, Any, Any]:
+    """(info, params, opt_state) of a checkpoint, for resuming a run."""
+    info = read_checkpoint_info(path, kind)
+    params_t = _param_template(info)
+    params = _restore(info.path / "params", params_t)
+    opt_t = jax.eval_shape(make_optimizer(info.train_config).init, params_t)
+    return info, params, _restore(info.path / "opt_state", opt_t)
+
+
+@dataclasses.dataclass(frozen=True)
+class LoadedPolicy:
+    """A trained flat agent: its network, parameters and configs (from `load_policy`)."""
+
+    info: CheckpointInfo
+    network: ActorCritic
+    params: Any
+
+    @property
+    def network_config(self) -> NetworkConfig:
+        return self.info.train_config.network
+
+    def initial_carry(self, batch: int) -> jnp.ndarray:
+        """float32 (batch, hidden_size) zeros."""
+        return initial_carry(batch, self.network_config)
+
+    def act(
+        self,
+        carry: jnp.ndarray,
+        obs: dict[str, jnp.ndarray],
+        resets: jnp.ndarray,
+        key: jax.Array,
+        greedy: bool = False,
+    ) -> tuple[jnp.ndarray, jnp.ndarray]:
+        """Actions int32 (B,) and the next carry for observations (B, ...); `resets` bool (B,) (jittable)."""
+        carry, logits, _ = _jitted_apply(self.network)(
+            self.params, carry, jax.tree.map(lambda x: x[None], obs), resets[None]
+        )
+        if greedy:
+            return jnp.argmax(logits[0], axis=-1).astype(jnp.int32), carry
+        return jax.random.categorical(key, logits[0]).astype(jnp.int32), carry
+
+
+@functools.lru_cache(maxsize=16)
+def _jitted_apply(network: ActorCritic):
+    return jax.jit(network.apply)
+
+
+def load_policy(path: str | os.PathLike, kind: str | None = None) -> LoadedPolicy:
+    """Rebuild the agent of the checkpoint at `path` from the folder alone (`kind`: expected agent)."""
+    info = read_checkpoint_info(path, kind)
+    params = _restore(info.path / "params", _param_template(info))
+    return LoadedPolicy(info, make_network(info.agent, info.train_config.network), params)

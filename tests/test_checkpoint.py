@@ -1,0 +1,115 @@
+"""Checkpoints: round trip gives identical actions; corrupt, incomplete or mismatched folders raise."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+
+from longhot_mjx.agents.networks import NetworkConfig, random_params
+from longhot_mjx.env.config import EnvConfig
+from longhot_mjx.errors import CheckpointError
+from longhot_mjx.training.checkpoint import LoadedPolicy, load_policy, load_train_state, save_checkpoint
+from longhot_mjx.training.ppo import TrainConfig, make_optimizer
+from test_networks import random_obs
+
+NET = NetworkConfig(hidden_size=16, visual_features=16, map_features=16, cnn_padding="SAME")
+ENV = EnvConfig(num_objects=2, resolution=16, map_size=12, oracle_map="occ")
+TRAIN = TrainConfig(agent="oraclemap_occ", network=NET, num_envs=4, num_steps=8, total_env_steps=320)
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    params = random_params("oraclemap_occ", NET, ENV, seed=0)
+    tx = make_optimizer(TRAIN)
+    opt_state = jax.jit(tx.init)(params)
+    grads = jax.tree.map(jnp.ones_like, params)
+    updates, opt_state = jax.jit(tx.update)(grads, opt_state, params)  # a non-trivial Adam state
+    params = jax.jit(optax.apply_updates)(params, updates)
+    path = save_checkpoint(tmp_path_factory.mktemp("ck") / "run" / "step_7", params, opt_state, 7, TRAIN, ENV)
+    return path, params, opt_state
+
+
+def test_round_trip_gives_identical_actions(saved):
+    path, params, opt_state = saved
+    assert sorted(p.name for p in path.iterdir()) == sorted(
+        ["meta.json", "train_config.json", "env_config.json", "params", "opt_state"]
+    )
+    pol = load_policy(path)
+    assert pol.info.agent == "oraclemap_occ" and pol.info.step == 7 and pol.info.env_steps == 7 * 32
+    assert pol.info.train_config == TRAIN and pol.info.env_config == ENV
+    assert jax.tree.all(jax.tree.map(lambda a, b: bool(np.array_equal(a, b)), pol.params, params))
+    obs = jax.tree.map(lambda x: x[0], random_obs("oraclemap_occ", ENV, 1, 6, seed=5))
+    carry, resets = pol.initial_carry(6), jnp.ones(6, bool)
+    ref = LoadedPolicy(pol.info, pol.network, params)
+    for greedy in (True, False):
+        a, c = pol.act(carry, obs, resets, jax.random.PRNGKey(1), greedy)
+        b, d = ref.act(carry, obs, resets, jax.random.PRNGKey(1), greedy)
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(c, d)
+    info, p2, o2 = load_train_state(path, "oraclemap_occ")
+    assert jax.tree.all(jax.tree.map(lambda a, b: bool(np.array_equal(a, b)), o2, opt_state))
+
+
+def broken_copy(saved, tmp_path):
+    dst = tmp_path / "ck"
+    shutil.copytree(saved[0], dst)
+    return dst
+
+
+def test_corrupt_missing_and_mismatched_raise(saved, tmp_path):
+    with pytest.raises(CheckpointError, match="no checkpoint folder"):
+        load_policy(tmp_path / "nowhere")
+    with pytest.raises(CheckpointError, match="holds a 'oraclemap_occ' agent, not 'nomap'"):
+        load_policy(saved[0], "nomap")
+
+    ck = broken_copy(saved, tmp_path / "a")
+    (ck / "meta.json").write_text("{not json")
+    with pytest.raises(CheckpointError, match="corrupt checkpoint file"):
+        load_policy(ck)
+
+    ck = broken_copy(saved, tmp_path / "b")
+    (ck / "env_config.json").unlink()
+    with pytest.raises(CheckpointError, match="env_config.json is missing"):
+        load_policy(ck)
+
+    ck = broken_copy(saved, tmp_path / "c")
+    shutil.rmtree(ck / "params")
+    with pytest.raises(CheckpointError, match="params/ is missing"):
+        load_policy(ck)
+
+    # The config says another agent than the arrays hold: the arrays do not fit the rebuilt network.
+    ck = broken_copy(saved, tmp_path / "d")
+    for name in ("meta.json", "train_config.json"):
+        d = json.loads((ck / name).read_text())
+        d["agent"] = "nomap"
+        (ck / name).write_text(json.dumps(d))
+    with pytest.raises(CheckpointError, match="mismatched|do not match"):
+        load_policy(ck)
+
+    ck = broken_copy(saved, tmp_path / "e")
+    d = json.loads((ck / "train_config.json").read_text())
+    d["network"]["hidden_size"] = "wide"
+    (ck / "train_config.json").write_text(json.dumps(d))
+    with pytest.raises(CheckpointError, match="hidden_size"):
+        load_policy(ck)
+
+    ck = broken_copy(saved, tmp_path / "f")
+    for f in (ck / "params").rglob("*"):
+        if f.is_file():
+            f.write_bytes(b"\0garbage")
+    with pytest.raises(CheckpointError, match="corrupt or mismatched"):
+        load_policy(ck)
+
+
+def test_save_replaces_and_leaves_no_temp_files(saved, tmp_path):
+    _, params, opt_state = saved
+    p = save_checkpoint(tmp_path / "ck", params, opt_state, 1, TRAIN, ENV)
+    save_checkpoint(tmp_path / "ck", params, opt_state, 2, TRAIN, ENV)
+    assert load_policy(p).info.step == 2
+    assert [x.name for x in tmp_path.iterdir()] == ["ck"]
