@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -15,7 +16,9 @@ import pytest
 from envkit import tiny_env
 from longhot_mjx.agents.networks import NetworkConfig
 from longhot_mjx.env.config import load_env_config
-from longhot_mjx.errors import ConfigError
+from longhot_mjx.errors import CheckpointError, ConfigError
+from longhot_mjx.evaluation.evaluate import evaluate_pool
+from longhot_mjx.training.checkpoint import resume_runner, save_runner
 from longhot_mjx.training.ppo import TrainConfig, load_train_config, make_train, mean_return
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "train"
@@ -42,11 +45,16 @@ def trainer():
     return tiny_task()
 
 
-def test_tiny_run_learns_to_pick(trainer):
+@pytest.fixture(scope="module")
+def trained(trainer):
+    return trainer.train(jax.random.PRNGKey(0))
+
+
+def test_tiny_run_learns_to_pick(trained):
     # The first update's rollout is the untrained (near-uniform) policy: it seldom walks to the target and
     # picks it (return ~0.5-0.8). Picking is worth r_pick = 1 plus 0.75 of d2o shaping, and carrying the
     # target towards the goal adds d2g, so a policy that has learned the task gets >= 2 more than that.
-    runner, hist = trainer.train(jax.random.PRNGKey(0))
+    runner, hist = trained
     assert len(hist) == UPDATES
     untrained = hist[0]["episode_return"]
     assert hist[0]["episodes"] >= 16 and hist[0]["entropy"] > 1.55
@@ -102,3 +110,24 @@ def test_bad_train_configs_raise(tmp_path):
         load_train_config(CONFIGS / "nomap.yaml", ["agnet=nomap"])
     with pytest.raises(ConfigError, match="network.hidden_size"):
         load_train_config(None, ["network.hidden_size=big"])
+
+
+def test_checkpoint_resume_and_evaluate(trainer, trained, tmp_path):
+    runner, _ = trained
+    env_config = trainer.env.unwrapped.config
+    path = save_runner(tmp_path / "ck", runner, trainer.config, env_config)
+    resumed = resume_runner(trainer, jax.random.PRNGKey(9), path)
+    assert int(resumed.update) == UPDATES
+    assert jax.tree.all(jax.tree.map(lambda a, b: bool(np.array_equal(a, b)), resumed.params, runner.params))
+    more, m = trainer.update(resumed)
+    assert int(more.update) == UPDATES + 1 and float(m["env_steps"]) == (UPDATES + 1) * 16 * 32
+    other = make_train(dataclasses.replace(trainer.config, lr=5e-4), trainer.env.unwrapped)
+    with pytest.raises(CheckpointError, match="differing keys: lr"):
+        resume_runner(other, jax.random.PRNGKey(0), path)
+    # `longhot evaluate`'s nomap method acts from the checkpoint: the trained agent picks its target.
+    records = evaluate_pool("nomap", trainer.env.unwrapped.pool, env_config, checkpoint=str(path), seed=0)
+    assert len(records) == 1 and records[0]["picked"] == 1.0
+    with pytest.raises(CheckpointError, match="holds a 'nomap' agent"):
+        evaluate_pool("oraclemap-occ", trainer.env.unwrapped.pool, env_config, checkpoint=str(path))
+    with pytest.raises(CheckpointError, match="needs a checkpoint"):
+        evaluate_pool("nomap", trainer.env.unwrapped.pool, env_config)

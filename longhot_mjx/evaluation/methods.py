@@ -43,9 +43,50 @@ def scripted_policy(pool: EpisodePool, config: EnvConfig, checkpoint: str | None
     return Policy(name="scripted", init=lambda batch: (), act=act, env_overrides={"render": False})
 
 
+def checkpoint_policy(kind: str) -> Callable[..., Policy]:
+    """A factory of the trained flat agent `kind` (networks.KINDS) loaded from a checkpoint folder.
+
+    The GRU carry is zeroed where a world's episode starts (its step counter is 0); actions are sampled
+    from the policy with the rollout's key. The env gets the checkpoint's rendering and oracle map settings.
+    """
+
+    def factory(pool: EpisodePool, config: EnvConfig, checkpoint: str | None = None) -> Policy:
+        from longhot_mjx.errors import CheckpointError
+        from longhot_mjx.training.checkpoint import load_policy
+
+        name = kind.replace("_", "-")
+        if checkpoint is None:
+            raise CheckpointError(f"method {name!r} needs a checkpoint folder (--checkpoint PATH)")
+        loaded = load_policy(checkpoint, kind)
+        trained = loaded.info.env_config
+        if trained.num_objects != pool.num_objects:
+            raise CheckpointError(
+                f"{checkpoint}: the agent was trained with K={trained.num_objects} targets, "
+                f"the episodes have K={pool.num_objects}"
+            )
+        overrides = {
+            f: getattr(trained, f)
+            for f in ("render", "oracle_map", "resolution", "max_depth", "map_size", "map_extent")
+        }
+
+        def act(state: State, carry: Any, key: jax.Array) -> tuple[jnp.ndarray, Any]:
+            resets = state.pipeline_state.step == 0
+            actions, carry = loaded.act(carry, state.obs, resets, key)
+            return actions, carry
+
+        return Policy(
+            name=name, init=loaded.initial_carry, act=act, env_overrides=overrides, checkpoint=str(checkpoint)
+        )
+
+    return factory
+
+
 #: name -> factory(pool, env_config, checkpoint) -> Policy
 METHODS: dict[str, Callable[..., Policy]] = {
     "scripted": scripted_policy,
+    "nomap": checkpoint_policy("nomap"),
+    "oraclemap-occ": checkpoint_policy("oraclemap_occ"),
+    "oraclemap-occ-obj": checkpoint_policy("oraclemap_occ_obj"),
 }
 
 

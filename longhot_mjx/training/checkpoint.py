@@ -36,10 +36,10 @@ from longhot_mjx.agents.networks import (
     initial_carry,
     make_network,
 )
-from longhot_mjx.config import config_from_dict, save_config_json
+from longhot_mjx.config import config_from_dict, save_config_json, to_dict
 from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.errors import CheckpointError, LongHotError
-from longhot_mjx.training.ppo import TrainConfig, make_optimizer
+from longhot_mjx.training.ppo import RunnerState, TrainConfig, Trainer, make_optimizer
 
 FORMAT = 1
 FILES = ("meta.json", "train_config.json", "env_config.json", "params", "opt_state")
@@ -216,3 +216,37 @@ def load_policy(path: str | os.PathLike, kind: str | None = None) -> LoadedPolic
     info = read_checkpoint_info(path, kind)
     params = _restore(info.path / "params", _param_template(info))
     return LoadedPolicy(info, make_network(info.agent, info.train_config.network), params)
+
+
+def save_runner(
+    path: str | os.PathLike, runner: RunnerState, train_config: TrainConfig, env_config: EnvConfig
+) -> Path:
+    """`save_checkpoint` of a PPO `RunnerState` (params, optimiser state, updates done)."""
+    return save_checkpoint(
+        path, runner.params, runner.opt_state, int(runner.update), train_config, env_config
+    )
+
+
+def resume_runner(trainer: Trainer, rng: jax.Array, path: str | os.PathLike) -> RunnerState:
+    """`trainer.init(rng)` continued from a checkpoint: its params, optimiser state and update count.
+
+    The worlds start fresh episodes (env states and GRU carries are not saved). Raises `CheckpointError`
+    if the checkpoint's train config differs from the trainer's, naming the keys that differ.
+    """
+    info, params, opt_state = load_train_state(path, trainer.config.agent)
+    if info.train_config != trainer.config:
+        a, b = _flat(to_dict(info.train_config)), _flat(to_dict(trainer.config))
+        keys = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+        raise CheckpointError(f"{info.path}: trained with another config; differing keys: {', '.join(keys)}")
+    runner = trainer.init(rng)
+    return runner.replace(params=params, opt_state=opt_state, update=jnp.asarray(info.step, jnp.int32))
+
+
+def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
