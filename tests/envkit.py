@@ -45,10 +45,15 @@ def tiny_env(render: bool = False, **config) -> TransportEnv:
 
 
 def run_actions(env: TransportEnv, actions, state=None):
-    """Step `actions` one by one (eager); return the list of states after each."""
-    state = env.reset_to(0) if state is None else state
+    """Step `actions` one by one (one jitted step per env); return the list of states after each."""
+    import jax
+
+    if not hasattr(env, "_test_step"):
+        env._test_step = jax.jit(env.step)
+        env._test_reset = jax.jit(env.reset_to)
+    state = env._test_reset(0) if state is None else state
     out = []
     for a in actions:
-        state = env.step(state, jnp.int32(a))
+        state = env._test_step(state, jnp.int32(a))
         out.append(state)
     return out
