@@ -18,6 +18,7 @@ from longhot_mjx.agents.networks import (
     random_params,
 )
 from longhot_mjx.env.config import EnvConfig
+from longhot_mjx.env.objectnav import NUM_TARGET_SLOTS, ObjectNavConfig
 from longhot_mjx.errors import ConfigError
 
 SMALL = NetworkConfig(hidden_size=16, visual_features=24, map_features=20)
@@ -113,6 +114,26 @@ def test_parameter_counts_match_the_architecture():
     p = shapes("oraclemap_occ_obj")
     assert count_params(p) == visual + state + obj_map + _gru(512 + 96 + 256, 512) + heads
     assert 1e6 < nomap < 5e6
+
+
+def test_objectnav_policy_has_three_actions():
+    env = ObjectNavConfig(resolution=36)
+    net, params = make_network("objectnav", SMALL), random_params("objectnav", SMALL, env)
+    rng = np.random.default_rng(0)
+    obs = {
+        "rgb": jnp.asarray(rng.integers(0, 256, (2, 3, 36, 36, 3)), jnp.uint8),
+        "depth": jnp.asarray(rng.uniform(0, 5, (2, 3, 36, 36, 1)), jnp.float32),
+        "target": jax.nn.one_hot(jnp.array([[0, 8, 9], [1, 2, 3]]), NUM_TARGET_SLOTS),
+        "prev_action": jnp.array([[-1, -1, -1], [0, 1, 2]], jnp.int32),
+    }
+    _, logits, value = jax.jit(net.apply)(params, initial_carry(3, SMALL), obs, jnp.zeros((2, 3), bool))
+    assert logits.shape == (2, 3, 3) and value.shape == (2, 3)
+    assert params["params"]["Embed_0"]["embedding"].shape == (4, 32)  # "none" + 3 actions
+    check_env_for_kind("objectnav", env)
+    with pytest.raises(ConfigError, match="needs a ObjectNavConfig"):
+        check_env_for_kind("objectnav", EnvConfig(num_objects=2))
+    with pytest.raises(ConfigError, match="needs a EnvConfig"):
+        check_env_for_kind("nomap", env)
 
 
 def test_bad_kind_and_inputs_raise():

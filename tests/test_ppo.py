@@ -13,12 +13,14 @@ import jax
 import numpy as np
 import pytest
 
-from envkit import tiny_env
+from envkit import tiny_env, tiny_episode
 from longhot_mjx.agents.networks import NetworkConfig
 from longhot_mjx.env.config import load_env_config
+from longhot_mjx.env.objectnav import ObjectNavConfig, ObjectNavEnv
+from longhot_mjx.env.pool import build_pool
 from longhot_mjx.errors import CheckpointError, ConfigError
 from longhot_mjx.evaluation.evaluate import evaluate_pool
-from longhot_mjx.training.checkpoint import resume_runner, save_runner
+from longhot_mjx.training.checkpoint import load_policy, resume_runner, save_runner
 from longhot_mjx.training.ppo import TrainConfig, load_train_config, make_train, mean_return
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "train"
@@ -50,6 +52,7 @@ def trained(trainer):
     return trainer.train(jax.random.PRNGKey(0))
 
 
+@pytest.mark.slow
 def test_tiny_run_learns_to_pick(trained):
     # The first update's rollout is the untrained (near-uniform) policy: it seldom walks to the target and
     # picks it (return ~0.5-0.8). Picking is worth r_pick = 1 plus 0.75 of d2o shaping, and carrying the
@@ -112,6 +115,7 @@ def test_bad_train_configs_raise(tmp_path):
         load_train_config(None, ["network.hidden_size=big"])
 
 
+@pytest.mark.slow
 def test_checkpoint_resume_and_evaluate(trainer, trained, tmp_path):
     runner, _ = trained
     env_config = trainer.env.unwrapped.config
@@ -131,3 +135,21 @@ def test_checkpoint_resume_and_evaluate(trainer, trained, tmp_path):
         evaluate_pool("oraclemap-occ", trainer.env.unwrapped.pool, env_config, checkpoint=str(path))
     with pytest.raises(CheckpointError, match="needs a checkpoint"):
         evaluate_pool("nomap", trainer.env.unwrapped.pool, env_config)
+
+
+@pytest.mark.slow
+def test_objectnav_agent_trains_on_objectnav_env(tmp_path):
+    env = ObjectNavEnv(build_pool([tiny_episode()]), ObjectNavConfig(resolution=16, max_steps=6))
+    net = NetworkConfig(hidden_size=8, visual_features=8, cnn_padding="SAME")
+    cfg = TrainConfig(
+        agent="objectnav", network=net, num_envs=4, num_steps=8, total_env_steps=64, num_minibatches=2
+    )
+    trainer = make_train(cfg, env)
+    runner, m = trainer.update(trainer.init(jax.random.PRNGKey(0)))
+    assert float(m["episodes"]) == 4 and {"success", "spl", "distance_to_target"} <= set(m)
+    assert np.isfinite(float(m["loss"]))
+    path = save_runner(tmp_path / "nav", runner, cfg, env.config)
+    pol = load_policy(path, "objectnav")
+    assert pol.info.env_config == env.config
+    actions, _ = pol.act(pol.initial_carry(4), runner.env_state.obs, runner.resets, jax.random.PRNGKey(0))
+    assert actions.shape == (4,) and int(actions.max()) < 3

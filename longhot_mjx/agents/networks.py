@@ -6,6 +6,8 @@
                      -> Dense 32 each, previous-action embedding 32, GRU core, policy and value heads.
   oraclemap_occ      nomap plus the oracle map encoder on one map channel (occupancy classes).
   oraclemap_occ_obj  nomap plus the oracle map encoder on two map channels (occupancy and object classes).
+  objectnav          HTP's object-nav policy: the RGB-D CNN, the one-hot target -> Dense 32, previous-action
+                     embedding, GRU, three actions (FORWARD, TURN_LEFT, TURN_RIGHT) on `ObjectNavEnv`.
 
 Map encoder: every map channel embedded with its own table (dimension 16), the embeddings concatenated,
 a CNN (kernels 4/3/2, strides 3/1/1, channels 32/64/32) -> Dense 256.
@@ -31,16 +33,20 @@ import jax.numpy as jnp
 import numpy as np
 
 from longhot_mjx.env.config import NUM_ACTIONS, EnvConfig
+from longhot_mjx.env.objectnav import NUM_NAV_ACTIONS, NUM_TARGET_SLOTS, ObjectNavConfig
 from longhot_mjx.env.observations import MAP_OBJECT_CLASSES
 from longhot_mjx.errors import ConfigError
 
-KINDS = ("nomap", "oraclemap_occ", "oraclemap_occ_obj")
+KINDS = ("nomap", "oraclemap_occ", "oraclemap_occ_obj", "objectnav")
+#: Size of each kind's action set.
+NUM_ACTIONS_OF_KIND = {"nomap": NUM_ACTIONS, "oraclemap_occ": NUM_ACTIONS, "oraclemap_occ_obj": NUM_ACTIONS}
+NUM_ACTIONS_OF_KIND["objectnav"] = NUM_NAV_ACTIONS
 #: Occupancy classes of map channel 0 (outside, free, obstacle), then object classes of channel 1.
 MAP_CLASSES = (3, MAP_OBJECT_CLASSES)
 #: The env's `oracle_map` setting that each kind needs.
 ORACLE_MAP_OF_KIND = {"nomap": "none", "oraclemap_occ": "occ", "oraclemap_occ_obj": "occ_obj"}
 
-Kind = Literal["nomap", "oraclemap_occ", "oraclemap_occ_obj"]
+Kind = Literal["nomap", "oraclemap_occ", "oraclemap_occ_obj", "objectnav"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,7 +63,6 @@ class NetworkConfig:
     cnn_padding: Literal["VALID", "SAME"] = "VALID"
     #: Depth is divided by this before entering the CNN (the env's clip, metres).
     max_depth: float = 5.0
-    num_actions: int = NUM_ACTIONS
 
     def __post_init__(self) -> None:
         for name in ("hidden_size", "visual_features", "state_features", "action_embedding", "map_embedding"):
@@ -65,8 +70,8 @@ class NetworkConfig:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.cnn_padding not in ("VALID", "SAME"):
             raise ValueError(f"cnn_padding must be VALID or SAME, got {self.cnn_padding!r}")
-        if self.max_depth <= 0 or self.num_actions < 2:
-            raise ValueError("max_depth must be positive and num_actions at least 2")
+        if self.max_depth <= 0:
+            raise ValueError(f"max_depth must be positive, got {self.max_depth}")
 
 
 def _dense(features: int, scale: float = np.sqrt(2)) -> nn.Dense:
@@ -128,11 +133,16 @@ class ActorCritic(nn.Module):
         visual = ConvEncoder((8, 4, 3), (4, 2, 1), (32, 64, 32), cfg.visual_features, cfg.cnn_padding)(
             jnp.concatenate([rgb, depth], axis=-1)
         )
-        hand = nn.relu(_dense(cfg.state_features)(flat["hand"].astype(jnp.float32)))
-        goal = nn.relu(_dense(cfg.state_features)(flat["goal_state"].astype(jnp.float32)))
-        prev = nn.Embed(cfg.num_actions + 1, cfg.action_embedding)(flat["prev_action"].astype(jnp.int32) + 1)
-        feats = [visual, hand, goal, prev]
-        if self.kind != "nomap":
+        num_actions = NUM_ACTIONS_OF_KIND[self.kind]
+        prev = nn.Embed(num_actions + 1, cfg.action_embedding)(flat["prev_action"].astype(jnp.int32) + 1)
+        if self.kind == "objectnav":
+            target = nn.relu(_dense(cfg.state_features)(flat["target"].astype(jnp.float32)))
+            feats = [visual, target, prev]
+        else:
+            hand = nn.relu(_dense(cfg.state_features)(flat["hand"].astype(jnp.float32)))
+            goal = nn.relu(_dense(cfg.state_features)(flat["goal_state"].astype(jnp.float32)))
+            feats = [visual, hand, goal, prev]
+        if self.kind in ("oraclemap_occ", "oraclemap_occ_obj"):
             m = flat["map"].astype(jnp.int32)
             channels = 1 if self.kind == "oraclemap_occ" else 2
             if m.shape[-1] != channels:
@@ -148,7 +158,7 @@ class ActorCritic(nn.Module):
             )
         x = jnp.concatenate(feats, axis=-1).reshape(t, b, -1)
         carry, y = ScannedGRU()(carry, (x, resets))
-        logits = _dense(cfg.num_actions, 0.01)(y)
+        logits = _dense(num_actions, 0.01)(y)
         value = _dense(1, 1.0)(y)[..., 0]
         return carry, logits, value
 
@@ -165,32 +175,41 @@ def initial_carry(batch: int, config: NetworkConfig) -> jnp.ndarray:
     return jnp.zeros((batch, config.hidden_size), jnp.float32)
 
 
-def observation_spec(kind: str, env: EnvConfig) -> dict[str, jax.ShapeDtypeStruct]:
-    """Shapes and dtypes of one world's observation that agent `kind` reads from a transport env."""
+def observation_spec(kind: str, env: EnvConfig | ObjectNavConfig) -> dict[str, jax.ShapeDtypeStruct]:
+    """Shapes and dtypes of one world's observation that agent `kind` reads (transport or object-nav env)."""
     if kind not in KINDS:
         raise ConfigError(f"unknown network kind {kind!r}; known: {', '.join(KINDS)}")
-    r, k = env.resolution, env.num_objects
+    want = ObjectNavConfig if kind == "objectnav" else EnvConfig
+    if not isinstance(env, want):
+        raise ConfigError(f"agent {kind!r} needs a {want.__name__}, got a {type(env).__name__}")
+    r = env.resolution
     spec = {
         "rgb": jax.ShapeDtypeStruct((r, r, 3), jnp.uint8),
         "depth": jax.ShapeDtypeStruct((r, r, 1), jnp.float32),
-        "hand": jax.ShapeDtypeStruct((k + 1,), jnp.float32),
-        "goal_state": jax.ShapeDtypeStruct((k,), jnp.float32),
         "prev_action": jax.ShapeDtypeStruct((), jnp.int32),
     }
+    if kind == "objectnav":
+        spec["target"] = jax.ShapeDtypeStruct((NUM_TARGET_SLOTS,), jnp.float32)
+        return spec
+    k = env.num_objects
+    spec["hand"] = jax.ShapeDtypeStruct((k + 1,), jnp.float32)
+    spec["goal_state"] = jax.ShapeDtypeStruct((k,), jnp.float32)
     if kind != "nomap":
         channels = 1 if kind == "oraclemap_occ" else 2
         spec["map"] = jax.ShapeDtypeStruct((env.map_size, env.map_size, channels), jnp.int32)
     return spec
 
 
-def dummy_obs(kind: str, env: EnvConfig, batch: int = 1) -> dict[str, jnp.ndarray]:
+def dummy_obs(kind: str, env: EnvConfig | ObjectNavConfig, batch: int = 1) -> dict[str, jnp.ndarray]:
     """Zero observations (1, batch, ...) of `observation_spec`, for `init` (prev_action -1)."""
     out = {k: jnp.zeros((1, batch, *s.shape), s.dtype) for k, s in observation_spec(kind, env).items()}
     out["prev_action"] = out["prev_action"] - 1
     return out
 
 
-def init_params(kind: str, config: NetworkConfig, env: EnvConfig, rng: jax.Array) -> tuple[ActorCritic, dict]:
+def init_params(
+    kind: str, config: NetworkConfig, env: EnvConfig | ObjectNavConfig, rng: jax.Array
+) -> tuple[ActorCritic, dict]:
     """The network of `kind` and freshly initialised parameters for observations of `env`."""
     net = make_network(kind, config)
     params = net.init(rng, initial_carry(1, config), dummy_obs(kind, env), jnp.zeros((1, 1), bool))
@@ -198,7 +217,7 @@ def init_params(kind: str, config: NetworkConfig, env: EnvConfig, rng: jax.Array
 
 
 def random_params(
-    kind: str, config: NetworkConfig, env: EnvConfig, seed: int = 0, scale: float = 0.1
+    kind: str, config: NetworkConfig, env: EnvConfig | ObjectNavConfig, seed: int = 0, scale: float = 0.1
 ) -> dict:
     """Parameters of the right shapes filled with seeded normal noise, without running `init` (tests)."""
     shapes = jax.eval_shape(lambda k: init_params(kind, config, env, k)[1], jax.random.PRNGKey(0))
@@ -206,10 +225,13 @@ def random_params(
     return jax.tree.map(lambda s: jnp.asarray(scale * rng.standard_normal(s.shape), s.dtype), shapes)
 
 
-def check_env_for_kind(kind: str, env: EnvConfig) -> None:
+def check_env_for_kind(kind: str, env: EnvConfig | ObjectNavConfig) -> None:
     """Raise `ConfigError` unless `env` renders RGB-D and provides the oracle map that `kind` reads."""
+    observation_spec(kind, env)
     if not env.render:
         raise ConfigError(f"agent {kind!r} reads RGB-D: the env config needs render=true")
+    if kind == "objectnav":
+        return
     want = ORACLE_MAP_OF_KIND[kind]
     if env.oracle_map != want:
         raise ConfigError(

@@ -4,7 +4,7 @@ A checkpoint is a folder:
 
   meta.json           {"format": 1, "agent": kind, "step": updates done, "env_steps": int}
   train_config.json   the full `TrainConfig` (`config.to_dict`)
-  env_config.json     the full `EnvConfig`
+  env_config.json     the full `EnvConfig` (`ObjectNavConfig` for the objectnav agent)
   params/             orbax: the network parameters
   opt_state/          orbax: the optax state (for resuming)
 
@@ -38,6 +38,7 @@ from longhot_mjx.agents.networks import (
 )
 from longhot_mjx.config import config_from_dict, save_config_json, to_dict
 from longhot_mjx.env.config import EnvConfig
+from longhot_mjx.env.objectnav import ObjectNavConfig
 from longhot_mjx.errors import CheckpointError, LongHotError
 from longhot_mjx.training.ppo import RunnerState, TrainConfig, Trainer, make_optimizer
 
@@ -51,7 +52,7 @@ def save_checkpoint(
     opt_state: Any,
     step: int,
     train_config: TrainConfig,
-    env_config: EnvConfig,
+    env_config: EnvConfig | ObjectNavConfig,
 ) -> Path:
     """Write a checkpoint folder at `path` (replacing one that is there); returns its path."""
     path = Path(path).absolute()
@@ -105,7 +106,7 @@ class CheckpointInfo:
     step: int
     env_steps: int
     train_config: TrainConfig
-    env_config: EnvConfig
+    env_config: EnvConfig | ObjectNavConfig
 
 
 def read_checkpoint_info(path: str | os.PathLike, kind: str | None = None) -> CheckpointInfo:
@@ -130,7 +131,8 @@ def read_checkpoint_info(path: str | os.PathLike, kind: str | None = None) -> Ch
         train = config_from_dict(
             TrainConfig, _read_json(path / "train_config.json"), str(path / "train_config.json")
         )
-        env = config_from_dict(EnvConfig, _read_json(path / "env_config.json"), str(path / "env_config.json"))
+        env_cls = ObjectNavConfig if agent == "objectnav" else EnvConfig
+        env = config_from_dict(env_cls, _read_json(path / "env_config.json"), str(path / "env_config.json"))
     except LongHotError as err:
         raise CheckpointError(f"{path}: mismatched checkpoint config ({err})") from err
     if train.agent != agent:
@@ -219,7 +221,10 @@ def load_policy(path: str | os.PathLike, kind: str | None = None) -> LoadedPolic
 
 
 def save_runner(
-    path: str | os.PathLike, runner: RunnerState, train_config: TrainConfig, env_config: EnvConfig
+    path: str | os.PathLike,
+    runner: RunnerState,
+    train_config: TrainConfig,
+    env_config: EnvConfig | ObjectNavConfig,
 ) -> Path:
     """`save_checkpoint` of a PPO `RunnerState` (params, optimiser state, updates done)."""
     return save_checkpoint(

@@ -11,11 +11,13 @@
   train_scan(rng)                               every update inside one `lax.scan` (no host logging)
 
 Per-update metrics (float32 scalars): ``episodes`` finished in the rollout, their mean ``episode_return``
-and ``success`` (and the other episode metrics of SPEC §6), ``env_steps`` so far, the loss terms, and, from
-`train`, ``steps_per_second``. The learning rate and the clip range decay linearly to zero over
-``total_env_steps`` when ``anneal_lr`` / ``anneal_clip`` are set (MultiON's linear decays).
+and every entry of the env's ``info["episode_metrics"]`` (``success`` ... of SPEC §6 for transport),
+``env_steps`` so far, the loss terms, and, from `train`, ``steps_per_second``. The learning rate and the
+clip range decay linearly to zero over ``total_env_steps`` when ``anneal_lr`` / ``anneal_clip`` are set
+(MultiON's linear decays).
 
-`train` and `load_train_config` are host code; `init`, `update` and `train_scan` are jittable.
+Host code: `train`, `load_train_config`, `load_task_config`, `build_env`. Jittable: `init`, `update`,
+`train_scan`.
 """
 
 from __future__ import annotations
@@ -34,8 +36,9 @@ import optax
 from brax.envs.base import Env, State
 from flax import struct
 
-from longhot_mjx.agents.networks import NetworkConfig, check_env_for_kind, initial_carry, make_network
-from longhot_mjx.env.metrics import METRIC_NAMES
+from longhot_mjx.agents.networks import KINDS, NetworkConfig, check_env_for_kind, initial_carry, make_network
+from longhot_mjx.env.config import EnvConfig, load_env_config
+from longhot_mjx.env.objectnav import ObjectNavConfig, ObjectNavEnv, load_objectnav_config
 from longhot_mjx.env.transport import TransportEnv
 from longhot_mjx.env.wrappers import make_batched_env
 from longhot_mjx.errors import ConfigError
@@ -46,12 +49,15 @@ from longhot_mjx.training.losses import categorical_log_prob, gae, ppo_loss
 class TrainConfig:
     """Recurrent PPO run: agent, task source and hyper-parameters (MultiON's values, SPEC §7, as defaults)."""
 
-    agent: Literal["nomap", "oraclemap_occ", "oraclemap_occ_obj"] = "nomap"
+    agent: Literal["nomap", "oraclemap_occ", "oraclemap_occ_obj", "objectnav"] = "nomap"
     network: NetworkConfig = dataclasses.field(default_factory=NetworkConfig)
-    #: Env config YAML (None: the packaged configs/env/transport.yaml) and dotted overrides on top of it.
+    #: Env config YAML (None: the packaged configs/env/transport.yaml, or objectnav.yaml for the objectnav
+    #: agent) and dotted overrides on top of it.
     env_config: str | None = None
     env_overrides: tuple[str, ...] = ()
-    #: Training episodes: `sample_episodes(split, level, num_episodes, K, episode_seed)`.
+    #: Training episodes: `sample_episodes(split, level, num_episodes, K, episode_seed)`; K is the env
+    #: config's num_objects, or `objectnav_num_objects` for object-nav (its targets are their objects).
+    objectnav_num_objects: int = 4
     split: str = "train"
     level: str = "default"
     num_episodes: int = 1000
@@ -191,8 +197,8 @@ def make_optimizer(config: TrainConfig) -> optax.GradientTransformation:
 
 def make_train(config: TrainConfig, env: Env) -> Trainer:
     """A `Trainer` of `config.agent` on `env` (one unbatched world: `TransportEnv`; batched here)."""
-    if config.agent not in ("nomap", "oraclemap_occ", "oraclemap_occ_obj"):
-        raise ConfigError(f"unknown agent {config.agent!r}")
+    if config.agent not in KINDS:
+        raise ConfigError(f"unknown agent {config.agent!r}; known: {', '.join(KINDS)}")
     benv = make_batched_env(env, config.num_envs)
     net = make_network(config.agent, config.network)
     tx = make_optimizer(config)
@@ -237,7 +243,7 @@ def make_train(config: TrainConfig, env: Env) -> Trainer:
             reward=state.reward,
             done=state.done,
             episode_return=ep_return,
-            episode_metrics={k: state.info["episode_metrics"][k] for k in METRIC_NAMES},
+            episode_metrics=dict(state.info["episode_metrics"]),
         )
         runner = runner.replace(
             env_state=state,
@@ -309,8 +315,8 @@ def make_train(config: TrainConfig, env: Env) -> Trainer:
         metrics = {k: v.mean() for k, v in aux.items()}
         metrics["episodes"] = episodes
         metrics["episode_return"] = (traj.episode_return * done).sum() / denom
-        for k in METRIC_NAMES:
-            metrics[k] = (traj.episode_metrics[k] * done).sum() / denom
+        for k, v in traj.episode_metrics.items():
+            metrics[k] = (v * done).sum() / denom
         metrics["reward_per_step"] = traj.reward.mean()
         metrics["env_steps"] = (runner.update * (b * t)).astype(jnp.float32)
         metrics["update"] = runner.update.astype(jnp.float32)
@@ -327,18 +333,31 @@ def make_train(config: TrainConfig, env: Env) -> Trainer:
     )
 
 
-def build_env(config: TrainConfig) -> TransportEnv:
+def load_task_config(config: TrainConfig) -> EnvConfig | ObjectNavConfig:
+    """The env config of `config` (host): `EnvConfig`, or `ObjectNavConfig` for the objectnav agent."""
+    if config.agent == "objectnav":
+        env_config = load_objectnav_config(config.env_config, config.env_overrides)
+    else:
+        env_config = load_env_config(config.env_config, config.env_overrides)
+    check_env_for_kind(config.agent, env_config)
+    return env_config
+
+
+def build_env(config: TrainConfig) -> TransportEnv | ObjectNavEnv:
     """The training env of `config` (host): its env config, episodes sampled and pooled, agent checked."""
-    from longhot_mjx.env.config import load_env_config
     from longhot_mjx.env.pool import build_pool
     from longhot_mjx.scenes.episodes import sample_episodes
 
-    env_config = load_env_config(config.env_config, config.env_overrides)
-    check_env_for_kind(config.agent, env_config)
-    episodes = sample_episodes(
-        config.split, config.level, config.num_episodes, env_config.num_objects, config.episode_seed
-    )
-    return TransportEnv(build_pool(episodes), env_config)
+    env_config = load_task_config(config)
+    if isinstance(env_config, ObjectNavConfig):
+        k = config.objectnav_num_objects
+    else:
+        k = env_config.num_objects
+    episodes = sample_episodes(config.split, config.level, config.num_episodes, k, config.episode_seed)
+    pool = build_pool(episodes)
+    if isinstance(env_config, ObjectNavConfig):
+        return ObjectNavEnv(pool, env_config)
+    return TransportEnv(pool, env_config)
 
 
 def mean_return(history: list[dict[str, float]]) -> float:
