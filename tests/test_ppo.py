@@ -80,6 +80,9 @@ def test_update_is_deterministic_and_steppable(trainer):
     # Stepping on from the returned state continues the run (a host loop may checkpoint in between).
     a2, m2 = trainer.update(a1)
     assert int(a2.update) == 2 and float(m2["env_steps"]) == 2 * 16 * 32
+    # The all-in-jit variant traces to the same runner state structure.
+    out, metrics = jax.eval_shape(trainer.train_scan, jax.random.PRNGKey(0))
+    assert jax.tree.structure(out) == jax.tree.structure(a1) and metrics["loss"].shape == (UPDATES,)
     c1, _ = trainer.update(trainer.init(jax.random.PRNGKey(4)))
     assert not np.array_equal(jax.tree.leaves(a1.params)[0], jax.tree.leaves(c1.params)[0])
 
