@@ -116,6 +116,13 @@ def test_bad_train_configs_raise(tmp_path):
         load_train_config(CONFIGS / "nomap.yaml", ["agnet=nomap"])
     with pytest.raises(ConfigError, match="network.hidden_size"):
         load_train_config(None, ["network.hidden_size=big"])
+    with pytest.raises(ConfigError, match="render=true"):
+        make_train(TrainConfig(num_envs=4, num_steps=4, total_env_steps=16), tiny_env(render=False))
+    with pytest.raises(ConfigError, match="oracle_map='occ'"):
+        make_train(
+            TrainConfig(agent="oraclemap_occ", num_envs=4, num_steps=4, total_env_steps=16),
+            tiny_env(render=True),
+        )
 
 
 @pytest.mark.slow

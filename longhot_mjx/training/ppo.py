@@ -169,7 +169,10 @@ class Trainer:
         callback: Callable[[int, dict[str, float]], None] | None = None,
         runner: RunnerState | None = None,
     ) -> tuple[RunnerState, list[dict[str, float]]]:
-        """Host loop: `num_updates` (default: the run's) calls of `update`, from `runner` or `init(rng)`."""
+        """Host loop: `num_updates` (default: the run's) calls of `update`, from `runner` or `init(rng)`.
+
+        ``steps_per_second`` is wall-clock per update (the first call's includes compilation).
+        """
         runner = self.init(rng) if runner is None else runner
         n = self.config.num_updates if num_updates is None else num_updates
         history: list[dict[str, float]] = []
@@ -199,6 +202,7 @@ def make_train(config: TrainConfig, env: Env) -> Trainer:
     """A `Trainer` of `config.agent` on `env` (one unbatched world: `TransportEnv`; batched here)."""
     if config.agent not in KINDS:
         raise ConfigError(f"unknown agent {config.agent!r}; known: {', '.join(KINDS)}")
+    check_env_for_kind(config.agent, env.unwrapped.config)
     benv = make_batched_env(env, config.num_envs)
     net = make_network(config.agent, config.network)
     tx = make_optimizer(config)
@@ -283,7 +287,7 @@ def make_train(config: TrainConfig, env: Env) -> Trainer:
             runner.resets[None],
         )
         adv, ret = gae(traj.reward, traj.value, traj.done, last_value[0], config.gamma, config.gae_lambda)
-        frac = 1.0 - runner.update.astype(jnp.float32) / config.num_updates
+        frac = jnp.maximum(1.0 - runner.update.astype(jnp.float32) / config.num_updates, 0.0)
         clip_eps = config.clip_eps * frac if config.anneal_clip else config.clip_eps
 
         def epoch(state, key):
