@@ -75,7 +75,10 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--episodes", type=int, default=64, help="pool size (default test episodes)")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--extra", action="store_true", help="also time MJX collision and the oracle map")
+    ap.add_argument(
+        "--extra", action="store_true", help="also time the other collision back-end, the oracle map"
+    )
+    ap.add_argument("--collision", choices=["mjx", "analytic"], default="mjx", help="collision back-end")
     ap.add_argument("--out", default=None, help="append JSON lines here")
     args = ap.parse_args()
 
@@ -83,10 +86,10 @@ def main() -> None:
     pool = build_pool(eps, workers=args.workers)
     head = {"device": provenance.device(), "commit": provenance.commit(), "pool_episodes": pool.size}
     print(json.dumps(head))
-    configs = [EnvConfig(num_objects=4, resolution=r) for r in args.res]
+    configs = [EnvConfig(num_objects=4, resolution=r, collision=args.collision) for r in args.res]
     if args.extra:
         configs += [
-            dataclasses.replace(configs[0], collision="mjx"),
+            dataclasses.replace(configs[0], collision="analytic" if configs[0].collision == "mjx" else "mjx"),
             dataclasses.replace(configs[0], oracle_map="occ_obj"),
             dataclasses.replace(configs[0], render=False),
         ]

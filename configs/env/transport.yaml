@@ -22,8 +22,9 @@ max_depth: 5.0
 oracle_map: none
 map_size: 64
 map_extent: 10.0
-# "analytic" (exact disc-box test in JAX) or "mjx" (mjx.kinematics + mjx.collision on the MJCF template).
-collision: analytic
+# "mjx" (mjx.kinematics + mjx.collision on the MJCF template, each world's boxes as data) or "analytic"
+# (the same disc-box test written directly in JAX: equal results, tested; about 1.1x faster on an H100).
+collision: mjx
 # Render RGB-D inside the step (off for privileged agents and rule tests).
 render: true
 reward:

@@ -47,8 +47,9 @@ class EnvConfig:
     oracle_map: Literal["none", "occ", "occ_obj"] = "none"
     map_size: int = 64
     map_extent: float = 10.0
-    #: "analytic" (exact disc-box test in JAX) or "mjx" (mjx.kinematics + mjx.collision on the template).
-    collision: Literal["analytic", "mjx"] = "analytic"
+    #: "mjx" (mjx.kinematics + mjx.collision on the MJCF template, each world's boxes as data) or
+    #: "analytic" (the same disc-box test written directly in JAX; equal results, ~1.1x faster on a GPU).
+    collision: Literal["analytic", "mjx"] = "mjx"
     #: Render RGB-D inside the step (off for rule tests and the scripted agent's fast path).
     render: bool = True
     reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
