@@ -80,6 +80,9 @@ class TrainConfig:
     ent_coef: float = 0.01
     vf_coef: float = 0.5
     max_grad_norm: float = 0.2
+    #: Unroll the epoch x minibatch loops: XLA:CPU runs convolution gradients inside a while loop about
+    #: 8x slower (measured), at the price of a longer compile; scan (False) compiles faster.
+    unroll_minibatches: bool = False
 
     def __post_init__(self) -> None:
         for name in ("num_envs", "num_steps", "total_env_steps", "update_epochs", "num_minibatches"):
@@ -305,11 +308,14 @@ def make_train(config: TrainConfig, env: Env) -> Trainer:
                 aux = dict(aux, loss=loss, grad_norm=optax.tree.norm(grads))
                 return (params, opt_state), aux
 
-            return jax.lax.scan(minibatch, (params, opt_state), perm)
+            return jax.lax.scan(minibatch, (params, opt_state), perm, unroll=config.unroll_minibatches)
 
         rng, key = jax.random.split(runner.rng)
         (params, opt_state), aux = jax.lax.scan(
-            epoch, (runner.params, runner.opt_state), jax.random.split(key, config.update_epochs)
+            epoch,
+            (runner.params, runner.opt_state),
+            jax.random.split(key, config.update_epochs),
+            unroll=config.unroll_minibatches,
         )
         runner = runner.replace(params=params, opt_state=opt_state, rng=rng, update=runner.update + 1)
 
