@@ -15,46 +15,15 @@ import json
 import os
 import platform
 import resource
-import subprocess
 import sys
 import tempfile
 import time
 
+from longhot_mjx import provenance
 from longhot_mjx.scenes.dataset import dataset_path, load_dataset, meta_for, save_dataset
 from longhot_mjx.scenes.episodes import sample_episodes, shutdown_workers
 
 GOAL_S = 60.0
-
-
-def cpu_model() -> str:
-    """The CPU's model name from /proc/cpuinfo (or platform.processor())."""
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def commit() -> str:
-    """``git rev-parse HEAD`` of the checkout (with ``-dirty`` when files differ), or ``unknown``."""
-    here = os.path.dirname(os.path.abspath(__file__))
-    try:
-        head = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, check=True
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=here,
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-        return head + ("-dirty" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def cpu_seconds() -> float:
@@ -105,10 +74,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     machine = {
-        "cpu": cpu_model(),
+        "cpu": provenance.cpu_model(),
         "cores": os.cpu_count(),
         "python": platform.python_version(),
-        "commit": commit(),
+        "commit": provenance.commit(),
     }
     cases = [("test", "default", 4)] + ([] if args.skip_large else [("large", "harder", 4)])
     print(f"machine: {machine['cpu']}, {machine['cores']} cores; commit {machine['commit']}")

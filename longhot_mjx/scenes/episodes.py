@@ -458,24 +458,9 @@ def geodesic_path(grid: OccupancyGrid, start_xy: np.ndarray, goal_xy: np.ndarray
 
 def _graph_path(grid: OccupancyGrid, src: tuple[int, int], dst: tuple[int, int]) -> list[tuple[int, int]]:
     """Cells of a shortest 8-connected path (scipy Dijkstra with predecessors)."""
-    import scipy.sparse as sp
     from scipy.sparse.csgraph import dijkstra
 
-    h, w = grid.shape
-    idx = -np.ones((h, w), np.int64)
-    cells = grid.navigable_cells()
-    idx[cells[:, 0], cells[:, 1]] = np.arange(len(cells))
-    rows, cols, vals = [], [], []
-    for dy, dx in [(0, 1), (1, 0), (1, 1), (1, -1)]:
-        xa, xb = (slice(0, w - dx), slice(dx, w)) if dx >= 0 else (slice(-dx, w), slice(0, w + dx))
-        a, b = idx[0 : h - dy, xa], idx[dy:h, xb]
-        ok = (a >= 0) & (b >= 0)
-        rows.append(a[ok])
-        cols.append(b[ok])
-        vals.append(np.full(ok.sum(), math.hypot(dx, dy)))
-    graph = sp.coo_matrix(
-        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(len(cells), len(cells))
-    ).tocsr()
+    idx, cells, graph = grid.cell_graph()
     _, pred = dijkstra(graph, directed=False, indices=int(idx[dst]), return_predecessors=True)
     path, node = [], int(idx[src])
     while node >= 0:

@@ -170,13 +170,14 @@ class OccupancyGrid:
         c = self.to_cell(xy)
         return field[c[..., 0], c[..., 1]]
 
-    def dijkstra_field(self, source_xy: np.ndarray) -> np.ndarray:
-        """Reference geodesic field by Dijkstra on the 8-connected cell graph (scipy.sparse.csgraph).
+    def cell_graph(self):
+        """The 8-connected graph of navigable cells, edges weighted by their length in metres.
 
-        Slower and octile-biased (up to ~8% long); used to cross-check `geodesic_field`.
+        Returns:
+          idx int64 (H, W) node index of each cell (-1 where not navigable), cells int64 (M, 2) the node
+          cells, and graph a scipy CSR matrix (M, M).
         """
         import scipy.sparse as sp
-        from scipy.sparse.csgraph import dijkstra
 
         h, w = self.shape
         idx = -np.ones((h, w), np.int64)
@@ -194,6 +195,17 @@ class OccupancyGrid:
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
             shape=(len(cells), len(cells)),
         ).tocsr()
+        return idx, cells, graph
+
+    def dijkstra_field(self, source_xy: np.ndarray) -> np.ndarray:
+        """Reference geodesic field by Dijkstra on the 8-connected cell graph (scipy.sparse.csgraph).
+
+        Slower and octile-biased (up to ~8% long); used to cross-check `geodesic_field`.
+        """
+        from scipy.sparse.csgraph import dijkstra
+
+        h, w = self.shape
+        idx, cells, graph = self.cell_graph()
         src = self.to_cell(np.asarray(source_xy, np.float64))
         if idx[src[0], src[1]] < 0:
             raise ValueError(f"dijkstra source {tuple(np.round(source_xy, 3))} is not on a navigable cell")
