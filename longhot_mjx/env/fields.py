@@ -21,25 +21,6 @@ def field_at(field: jnp.ndarray, origin: jnp.ndarray, cell_size: float, xy: jnp.
     return field[c[..., 0], c[..., 1]]
 
 
-def field_interp(field: jnp.ndarray, origin: jnp.ndarray, cell_size: float, xy: jnp.ndarray) -> jnp.ndarray:
-    """Bilinear interpolation of a field (..., H, W) between cell centres at one world point (2,)."""
-    h, w = field.shape[-2:]
-    g = (xy - origin) / cell_size - 0.5
-    g0 = jnp.floor(g)
-    t = g - g0
-    ix0 = jnp.clip(g0[0].astype(jnp.int32), 0, w - 1)
-    iy0 = jnp.clip(g0[1].astype(jnp.int32), 0, h - 1)
-    ix1 = jnp.clip(ix0 + 1, 0, w - 1)
-    iy1 = jnp.clip(iy0 + 1, 0, h - 1)
-    f00 = field[..., iy0, ix0]
-    f01 = field[..., iy0, ix1]
-    f10 = field[..., iy1, ix0]
-    f11 = field[..., iy1, ix1]
-    top = f00 * (1 - t[0]) + f01 * t[0]
-    bottom = f10 * (1 - t[0]) + f11 * t[0]
-    return top * (1 - t[1]) + bottom * t[1]
-
-
 # Pooled look-ups: index the pool's (P, ..., H, W) arrays with the episode and the cells in ONE gather.
 # Slicing ``fields[ep]`` first would, under vmap over many worlds, copy a whole field per world.
 
