@@ -50,6 +50,7 @@ from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.fields import pooled_field_interp
 from longhot_mjx.env.pool import EpisodePool
 from longhot_mjx.env.rules import WorldState, initial_world, step_world
+from longhot_mjx.env.transport import next_state, step_outputs
 from longhot_mjx.errors import EpisodeError, LongHotError
 from longhot_mjx.scenes.objects import K_MAX
 
@@ -350,14 +351,7 @@ class ObjectNavEnv(Env):
             "collision": events.collided * cfg.collision,
         }
         terms = {k: jnp.where(active, v, 0.0).astype(jnp.float32) for k, v in terms.items()}
-        reward = sum(terms.values()).astype(jnp.float32)
-        metrics = {f"reward/{k}": v for k, v in terms.items()}
-        ep_metrics = self._metrics(nav, d1)
-        metrics.update(ep_metrics)
-        info = dict(state.info)
-        info["invalid_action"] = ~valid
-        info["episode_done"] = nav.done
-        info["episode_metrics"] = ep_metrics
+        reward, metrics, info = step_outputs(terms, self._metrics(nav, d1), state.info, valid, nav.done)
         return nav, reward, metrics, info
 
     def finish(
@@ -370,14 +364,8 @@ class ObjectNavEnv(Env):
         done: jnp.ndarray | None = None,
     ) -> State:
         """Observe `nav` and assemble the next `State`."""
-        done = nav.done if done is None else done
-        return state.replace(
-            pipeline_state=nav,
-            obs=self._observe(nav),
-            reward=reward,
-            done=done.astype(jnp.float32),
-            metrics=metrics,
-            info=info,
+        return next_state(
+            state, nav, self._observe(nav), reward, nav.done if done is None else done, metrics, info
         )
 
     # -- internals ------------------------------------------------------------------------------

@@ -39,6 +39,47 @@ from longhot_mjx.errors import LongHotError
 RenderFn = Callable[[EpisodePool, WorldState], tuple[jnp.ndarray, jnp.ndarray]]
 
 
+def step_outputs(
+    terms: dict[str, jnp.ndarray],
+    episode_metrics: dict[str, jnp.ndarray],
+    info: dict[str, Any],
+    valid: jnp.ndarray,
+    done: jnp.ndarray,
+) -> tuple[jnp.ndarray, dict[str, jnp.ndarray], dict[str, Any]]:
+    """Reward (sum of the terms), metrics (``reward/<term>`` + episode metrics) and info of one step.
+
+    Shared by every environment of the package, so wrappers and trainers read the same keys.
+    """
+    reward = sum(terms.values()).astype(jnp.float32)
+    metrics = {f"reward/{k}": v for k, v in terms.items()}
+    metrics.update(episode_metrics)
+    info = dict(info)
+    info["invalid_action"] = ~valid
+    info["episode_done"] = done
+    info["episode_metrics"] = episode_metrics
+    return reward, metrics, info
+
+
+def next_state(
+    state: State,
+    pipeline_state: Any,
+    obs: dict[str, jnp.ndarray],
+    reward: jnp.ndarray,
+    done: jnp.ndarray,
+    metrics: dict[str, jnp.ndarray],
+    info: dict[str, Any],
+) -> State:
+    """The brax `State` after a step."""
+    return state.replace(
+        pipeline_state=pipeline_state,
+        obs=obs,
+        reward=reward,
+        done=done.astype(jnp.float32),
+        metrics=metrics,
+        info=info,
+    )
+
+
 class TransportEnv(Env):
     """Long-HOT on one world, over an `EpisodePool` (every episode of the pool shares one compiled step)."""
 
@@ -154,14 +195,8 @@ class TransportEnv(Env):
             pool.cell_size,
             self.config.reward,
         )
-        reward = sum(terms.values()).astype(jnp.float32)
-        metrics = {f"reward/{k}": v for k, v in terms.items()}
         ep_metrics = self._metrics(world, state.info["initial_goal_distance"])
-        metrics.update(ep_metrics)
-        info = dict(state.info)
-        info["invalid_action"] = ~valid
-        info["episode_done"] = world.done
-        info["episode_metrics"] = ep_metrics
+        reward, metrics, info = step_outputs(terms, ep_metrics, state.info, valid, world.done)
         return world, reward, metrics, info
 
     def finish(
@@ -174,14 +209,8 @@ class TransportEnv(Env):
         done: jnp.ndarray | None = None,
     ) -> State:
         """Observe `world` and assemble the next `State`."""
-        done = world.done if done is None else done
-        return state.replace(
-            pipeline_state=world,
-            obs=self._observe(world),
-            reward=reward,
-            done=done.astype(jnp.float32),
-            metrics=metrics,
-            info=info,
+        return next_state(
+            state, world, self._observe(world), reward, world.done if done is None else done, metrics, info
         )
 
     def initial_world(self, episode: jax.Array) -> WorldState:

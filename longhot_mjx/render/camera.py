@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 
+from longhot_mjx.scenes.floorplan import WALL_HEIGHT
+
 #: Camera height above the floor (m), horizontal field of view (degrees), depth clip (m).
 CAMERA_HEIGHT = 0.88
 HFOV_DEG = 90.0
 MAX_DEPTH = 5.0
 #: Ceiling height (m): the apartments have a ceiling at the top of the walls.
-CEILING_HEIGHT = 2.5
+CEILING_HEIGHT = WALL_HEIGHT
 
 #: Lighting: one headlight along the camera's view axis, no specular term.
 #: shade = AMBIENT + DIFFUSE * max(0, -normal . camera_forward); colour = rgb * shade, clipped to 1.
