@@ -244,7 +244,8 @@ def resume_runner(trainer: Trainer, rng: jax.Array, path: str | os.PathLike) -> 
         keys = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
         raise CheckpointError(f"{info.path}: trained with another config; differing keys: {', '.join(keys)}")
     runner = trainer.init(rng)
-    return runner.replace(params=params, opt_state=opt_state, update=jnp.asarray(info.step, jnp.int32))
+    runner = runner.replace(params=params, opt_state=opt_state, update=jnp.asarray(info.step, jnp.int32))
+    return trainer.place(runner)
 
 
 def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:

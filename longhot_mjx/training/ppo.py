@@ -16,6 +16,13 @@ and every entry of the env's ``info["episode_metrics"]`` (``success`` ... of SPE
 clip range decay linearly to zero over ``total_env_steps`` when ``anneal_lr`` / ``anneal_clip`` are set
 (MultiON's linear decays).
 
+Data parallelism: `make_train(config, env, devices)` lays the worlds (and everything per world: env state,
+GRU carry, rollout) out along one mesh axis over `devices` (default: every local device) and replicates the
+parameters; XLA inserts the gradient all-reduce. Minibatches are drawn so that no world's data leaves its
+device: the worlds form groups of `num_minibatches` consecutive indices and each group sends one member,
+chosen at random, to each minibatch. The draw and every other random number depend on the seed only, so
+a run on several devices follows the same trajectory as on one (up to the order of floating-point sums).
+
 Host code: `train`, `load_train_config`, `load_task_config`, `build_env`. Jittable: `init`, `update`,
 `train_scan`.
 """
@@ -25,7 +32,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any, Literal
 
 import flax.linen as nn
@@ -35,6 +42,7 @@ import numpy as np
 import optax
 from brax.envs.base import Env, State
 from flax import struct
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from longhot_mjx.agents.networks import KINDS, NetworkConfig, check_env_for_kind, initial_carry, make_network
 from longhot_mjx.env.config import EnvConfig, load_env_config
@@ -164,6 +172,9 @@ class Trainer:
     init: Callable[[jax.Array], RunnerState]
     update: Callable[[RunnerState], tuple[RunnerState, dict[str, jnp.ndarray]]]
     train_scan: Callable[[jax.Array], tuple[RunnerState, dict[str, jnp.ndarray]]]
+    #: The devices the worlds are split over and the layout of a `RunnerState` on them.
+    devices: tuple[jax.Device, ...] = ()
+    runner_sharding: Any = None
 
     def train(
         self,
@@ -193,6 +204,10 @@ class Trainer:
 
     __call__ = train
 
+    def place(self, runner: RunnerState) -> RunnerState:
+        """`runner` laid out over the trainer's devices (e.g. one rebuilt from a checkpoint)."""
+        return jax.device_put(runner, self.runner_sharding)
+
 
 def make_optimizer(config: TrainConfig) -> optax.GradientTransformation:
     """Adam with gradient-norm clipping and (optionally) a linear learning-rate decay to zero."""
@@ -201,15 +216,46 @@ def make_optimizer(config: TrainConfig) -> optax.GradientTransformation:
     return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), optax.adam(lr, eps=config.adam_eps))
 
 
-def make_train(config: TrainConfig, env: Env) -> Trainer:
-    """A `Trainer` of `config.agent` on `env` (one unbatched world: `TransportEnv`; batched here)."""
+def world_groups(key: jax.Array, num_envs: int, num_minibatches: int) -> jnp.ndarray:
+    """int32 (num_envs // num_minibatches, num_minibatches): entry [g, j] is the member of world group g
+    (worlds g*M .. g*M+M-1, M = num_minibatches) that goes to minibatch j; each row a random permutation."""
+    u = jax.random.uniform(key, (num_envs // num_minibatches, num_minibatches))
+    return jnp.argsort(u, axis=1).astype(jnp.int32)
+
+
+def _select_minibatch(x: jnp.ndarray, members: jnp.ndarray, axis: int) -> jnp.ndarray:
+    """Worlds `g*M + members[g]` of `x` along `axis` (B = G*M there): shape with B replaced by G."""
+    g = members.shape[0]
+    xr = x.reshape(x.shape[:axis] + (g, x.shape[axis] // g) + x.shape[axis + 1 :])
+    return jax.vmap(lambda xg, i: jnp.take(xg, i, axis=axis), in_axes=(axis, 0), out_axes=axis)(xr, members)
+
+
+def _check_devices(config: TrainConfig, devices: Sequence[jax.Device] | None) -> list[jax.Device]:
+    devices = list(jax.local_devices() if devices is None else devices)
+    if not devices:
+        raise ConfigError("devices: at least one device is needed")
+    n = len(devices)
+    if config.num_envs % (n * config.num_minibatches):
+        raise ConfigError(
+            f"num_envs ({config.num_envs}) must be a multiple of num_minibatches x devices "
+            f"({config.num_minibatches} x {n}) to split the worlds evenly over {n} device(s)"
+        )
+    return devices
+
+
+def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | None = None) -> Trainer:
+    """A `Trainer` of `config.agent` on `env` (one unbatched world: `TransportEnv`; batched here), its
+    worlds split over `devices` (default: all local devices; see the module docstring)."""
     if config.agent not in KINDS:
         raise ConfigError(f"unknown agent {config.agent!r}; known: {', '.join(KINDS)}")
     check_env_for_kind(config.agent, env.unwrapped.config)
+    devices = _check_devices(config, devices)
     benv = make_batched_env(env, config.num_envs)
     net = make_network(config.agent, config.network)
     tx = make_optimizer(config)
     b, t, m = config.num_envs, config.num_steps, config.num_minibatches
+    mesh = Mesh(np.array(devices), ("worlds",))
+    replicated = NamedSharding(mesh, PartitionSpec())
 
     def init(rng: jax.Array) -> RunnerState:
         rng, k_params, k_env = jax.random.split(rng, 3)
@@ -295,20 +341,28 @@ def make_train(config: TrainConfig, env: Env) -> Trainer:
 
         def epoch(state, key):
             params, opt_state = state
-            perm = jax.random.permutation(key, b).reshape(m, b // m)
+            members = world_groups(key, b, m)  # (B/M, M)
 
-            def minibatch(state, idx):
+            def minibatch(state, j):
                 params, opt_state = state
-                take = lambda x: jnp.take(x, idx, axis=1)  # noqa: E731
+                sel = members[:, j]
+                take = lambda x: _select_minibatch(x, sel, axis=1)  # noqa: E731
                 (loss, aux), grads = grad_fn(
-                    params, carry0[idx], jax.tree.map(take, traj), take(adv), take(ret), clip_eps
+                    params,
+                    _select_minibatch(carry0, sel, axis=0),
+                    jax.tree.map(take, traj),
+                    take(adv),
+                    take(ret),
+                    clip_eps,
                 )
                 updates, opt_state = tx.update(grads, opt_state, params)
                 params = optax.apply_updates(params, updates)
                 aux = dict(aux, loss=loss, grad_norm=optax.tree.norm(grads))
                 return (params, opt_state), aux
 
-            return jax.lax.scan(minibatch, (params, opt_state), perm, unroll=config.unroll_minibatches)
+            return jax.lax.scan(
+                minibatch, (params, opt_state), jnp.arange(m), unroll=config.unroll_minibatches
+            )
 
         rng, key = jax.random.split(runner.rng)
         (params, opt_state), aux = jax.lax.scan(
@@ -333,13 +387,36 @@ def make_train(config: TrainConfig, env: Env) -> Trainer:
         metrics["clip_eps"] = jnp.asarray(clip_eps, jnp.float32)
         return runner, metrics
 
-    update_jit = jax.jit(update)
+    def layout(x: jax.ShapeDtypeStruct) -> NamedSharding:
+        per_world = len(x.shape) >= 1 and x.shape[0] == b
+        return NamedSharding(mesh, PartitionSpec("worlds")) if per_world else replicated
+
+    abstract = jax.eval_shape(init, jax.random.PRNGKey(0))
+    runner_sharding = RunnerState(
+        params=jax.tree.map(lambda _: replicated, abstract.params),
+        opt_state=jax.tree.map(lambda _: replicated, abstract.opt_state),
+        env_state=jax.tree.map(layout, abstract.env_state),
+        carry=layout(abstract.carry),
+        resets=layout(abstract.resets),
+        episode_return=layout(abstract.episode_return),
+        rng=replicated,
+        update=replicated,
+    )
+    init_jit = jax.jit(init, in_shardings=replicated, out_shardings=runner_sharding)
+    update_jit = jax.jit(update, in_shardings=(runner_sharding,), out_shardings=(runner_sharding, replicated))
 
     def train_scan(rng: jax.Array) -> tuple[RunnerState, dict[str, jnp.ndarray]]:
         return jax.lax.scan(lambda r, _: update(r), init(rng), None, config.num_updates)
 
     return Trainer(
-        config=config, network=net, env=benv, init=jax.jit(init), update=update_jit, train_scan=train_scan
+        config=config,
+        network=net,
+        env=benv,
+        init=init_jit,
+        update=update_jit,
+        train_scan=train_scan,
+        devices=tuple(devices),
+        runner_sharding=runner_sharding,
     )
 
 
