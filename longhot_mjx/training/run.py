@@ -1,0 +1,214 @@
+"""One training run in a folder: config files, logs, periodic checkpoints, resuming (host-only).
+
+The run folder `out` holds:
+
+  train_config.json, env_config.json   the full configs, written before training starts
+  progress.csv, tensorboard/           per-update metrics (`RunLogger`)
+  checkpoints/update_NNNNNNNN/         orbax checkpoints (`save_runner`), the last `keep` of them
+  summary.json                         written at the end: final metrics, throughput, device, commit
+
+`run_training` validates everything it can (config, env config, devices, the folder) before building the
+episode pool or compiling, resumes from the newest complete checkpoint with ``resume=True``, and stops cleanly
+(checkpoint first) after ``max_updates`` updates, after ``time_limit`` seconds, or on SIGTERM/SIGINT.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import re
+import shutil
+import signal
+import threading
+import time
+from pathlib import Path
+
+import jax
+
+from longhot_mjx.config import config_from_dict, save_config_json, to_dict
+from longhot_mjx.errors import CheckpointError, ConfigError
+from longhot_mjx.training.ppo import TrainConfig, build_env, load_task_config, make_train
+
+CHECKPOINT_RE = re.compile(r"^update_(\d{8})$")
+
+
+def checkpoint_name(update: int) -> str:
+    return f"update_{update:08d}"
+
+
+def list_checkpoints(out: str | os.PathLike) -> list[tuple[int, Path]]:
+    """Complete checkpoints of a run folder, oldest first, as (update, path)."""
+    root = Path(out) / "checkpoints"
+    if not root.is_dir():
+        return []
+    found = []
+    for p in root.iterdir():
+        m = CHECKPOINT_RE.match(p.name)
+        if m and (p / "meta.json").is_file():
+            found.append((int(m.group(1)), p))
+    return sorted(found)
+
+
+def latest_checkpoint(path: str | os.PathLike) -> Path:
+    """`path` itself if it is a checkpoint folder, else the newest checkpoint of the run folder `path`."""
+    path = Path(path)
+    if (path / "meta.json").is_file():
+        return path
+    found = list_checkpoints(path)
+    if not found:
+        raise CheckpointError(f"{path}: neither a checkpoint folder nor a run folder with checkpoints")
+    return found[-1][1]
+
+
+def saved_train_config(out: str | os.PathLike) -> TrainConfig:
+    """The `TrainConfig` a run folder was started with."""
+    path = Path(out) / "train_config.json"
+    if not path.is_file():
+        raise ConfigError(f"{out}: no train_config.json; not a run folder")
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise ConfigError(f"{path}: unreadable ({err})") from err
+    return config_from_dict(TrainConfig, data, str(path))
+
+
+@dataclasses.dataclass
+class _StopFlag:
+    reason: str | None = None
+
+    def __call__(self, signum, frame) -> None:  # noqa: ANN001 (signal handler signature)
+        self.reason = signal.Signals(signum).name
+
+
+def run_training(
+    config: TrainConfig,
+    out: str | os.PathLike,
+    resume: bool = False,
+    checkpoint_every: int = 50,
+    keep: int = 3,
+    log_every: int = 1,
+    max_updates: int | None = None,
+    time_limit: float | None = None,
+    devices: int | None = None,
+    tensorboard: bool = True,
+) -> dict:
+    """Train `config` in the run folder `out` (see the module docstring); returns the summary dict."""
+    from longhot_mjx import provenance
+    from longhot_mjx.training.checkpoint import resume_runner, save_runner
+    from longhot_mjx.training.logger import RunLogger
+
+    out = Path(out)
+    if checkpoint_every <= 0 or keep <= 0:
+        raise ConfigError("checkpoint_every and keep must be positive")
+    env_config = load_task_config(config)  # validates the env config and the agent's needs
+    all_devices = jax.local_devices()
+    if devices is not None and not 1 <= devices <= len(all_devices):
+        raise ConfigError(f"devices: asked for {devices}, this host has {len(all_devices)}")
+    use = all_devices[: devices or len(all_devices)]
+    if config.num_envs % (len(use) * config.num_minibatches):
+        raise ConfigError(
+            f"num_envs ({config.num_envs}) must be a multiple of num_minibatches x devices "
+            f"({config.num_minibatches} x {len(use)})"
+        )
+    ckpts = list_checkpoints(out)
+    if resume:
+        if (out / "train_config.json").is_file() and saved_train_config(out) != config:
+            a, b = to_dict(saved_train_config(out)), to_dict(config)
+            keys = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+            raise ConfigError(f"{out}: the run was started with another config; differing keys: {keys}")
+    elif ckpts or (out / "progress.csv").exists():
+        raise ConfigError(f"{out}: already holds a run; pass --resume to continue it or choose another --out")
+
+    out.mkdir(parents=True, exist_ok=True)
+    save_config_json(config, out / "train_config.json")
+    save_config_json(env_config, out / "env_config.json")
+
+    t_build = time.perf_counter()
+    env = build_env(config)
+    trainer = make_train(config, env, devices=use)
+    base_key = jax.random.PRNGKey(config.seed)
+    if resume and ckpts:
+        step, path = ckpts[-1]
+        runner = resume_runner(trainer, jax.random.fold_in(base_key, step), path)
+        start = int(runner.update)
+    else:
+        runner, start = trainer.init(base_key), 0
+    logger = RunLogger(
+        out,
+        config.num_updates,
+        resume_from=start if resume else None,
+        steps_per_update=config.num_envs * config.num_steps,
+        tensorboard=tensorboard,
+        every=log_every,
+    )
+    logger.message(
+        f"{config.agent}: {config.num_updates} updates of {config.num_envs} worlds x {config.num_steps} "
+        f"steps on {len(use)} device(s) ({provenance.device()}); "
+        + (f"resumed at update {start}" if start else "from scratch")
+        + f"; pool and trainer built in {time.perf_counter() - t_build:.1f} s"
+    )
+
+    stop = _StopFlag()
+    in_main = threading.current_thread() is threading.main_thread()
+    old = {s: signal.signal(s, stop) for s in (signal.SIGTERM, signal.SIGINT)} if in_main else {}
+    t0 = time.perf_counter()
+    last_saved = start
+    rates: list[float] = []
+    metrics: dict[str, float] = {}
+    stopped = None
+    try:
+        done_here = 0
+        while int(runner.update) < config.num_updates:
+            t = time.perf_counter()
+            runner, m = trainer.update(runner)
+            metrics = {k: float(v) for k, v in jax.device_get(m).items()}
+            dt = time.perf_counter() - t
+            metrics["steps_per_second"] = config.num_envs * config.num_steps / dt
+            metrics["wall_time"] = time.perf_counter() - t0
+            if done_here > 0:
+                rates.append(metrics["steps_per_second"])
+            else:
+                logger.message(f"first update (compile included): {dt:.1f} s")
+            done_here += 1
+            logger.log(metrics)
+            update = int(runner.update)
+            if time_limit is not None and time.perf_counter() - t0 >= time_limit:
+                stopped = f"time limit {time_limit:g} s"
+            if max_updates is not None and done_here >= max_updates:
+                stopped = f"max_updates {max_updates}"
+            stopped = stopped or stop.reason
+            if update % checkpoint_every == 0 or update == config.num_updates or stopped:
+                save_runner(out / "checkpoints" / checkpoint_name(update), runner, config, env_config)
+                last_saved = update
+                for _, p in list_checkpoints(out)[:-keep]:
+                    shutil.rmtree(p, ignore_errors=True)
+            if stopped:
+                logger.message(f"stopped ({stopped}) after update {update}; checkpoint saved")
+                break
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        logger.close()
+
+    total = time.perf_counter() - t0
+    summary = {
+        "agent": config.agent,
+        "updates": int(runner.update),
+        "num_updates": config.num_updates,
+        "env_steps": int(runner.update) * config.num_envs * config.num_steps,
+        "finished": int(runner.update) >= config.num_updates,
+        "stopped": stopped,
+        "last_checkpoint": checkpoint_name(last_saved) if last_saved else None,
+        "wall_time_s": total,
+        # Median over the updates of this invocation after the first (which compiles).
+        "steps_per_second": sorted(rates)[len(rates) // 2] if rates else None,
+        "final_metrics": metrics,
+        "devices": len(use),
+        "device": provenance.device(),
+        "commit": provenance.commit(),
+    }
+    from longhot_mjx.evaluation.evaluate import write_json
+
+    write_json(out / "summary.json", summary)
+    return summary
