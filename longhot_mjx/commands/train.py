@@ -42,6 +42,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--devices", type=_positive, default=None, help="local devices to use (default: all)")
     parser.add_argument("--no-tensorboard", action="store_true", help="write no TensorBoard events")
+    parser.add_argument(
+        "--workers", type=_positive, default=1, help="host processes sampling episodes and building fields"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -69,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
         time_limit=args.time_limit,
         devices=args.devices,
         tensorboard=not args.no_tensorboard,
+        workers=args.workers,
     )
     rate = summary["steps_per_second"]
     print(

@@ -430,8 +430,9 @@ def load_task_config(config: TrainConfig) -> EnvConfig | ObjectNavConfig:
     return env_config
 
 
-def build_env(config: TrainConfig) -> TransportEnv | ObjectNavEnv:
-    """The training env of `config` (host): its env config, episodes sampled and pooled, agent checked."""
+def build_env(config: TrainConfig, workers: int = 1) -> TransportEnv | ObjectNavEnv:
+    """The training env of `config` (host): its env config, episodes sampled and pooled (`workers`
+    processes), agent checked."""
     from longhot_mjx.env.pool import build_pool
     from longhot_mjx.scenes.episodes import sample_episodes
 
@@ -440,8 +441,10 @@ def build_env(config: TrainConfig) -> TransportEnv | ObjectNavEnv:
         k = config.objectnav_num_objects
     else:
         k = env_config.num_objects
-    episodes = sample_episodes(config.split, config.level, config.num_episodes, k, config.episode_seed)
-    pool = build_pool(episodes)
+    episodes = sample_episodes(
+        config.split, config.level, config.num_episodes, k, config.episode_seed, workers=workers
+    )
+    pool = build_pool(episodes, workers=workers)
     if isinstance(env_config, ObjectNavConfig):
         return ObjectNavEnv(pool, env_config)
     return TransportEnv(pool, env_config)

@@ -92,6 +92,7 @@ def run_training(
     time_limit: float | None = None,
     devices: int | None = None,
     tensorboard: bool = True,
+    workers: int = 1,
 ) -> dict:
     """Train `config` in the run folder `out` (see the module docstring); returns the summary dict."""
     from longhot_mjx import provenance
@@ -125,7 +126,7 @@ def run_training(
     save_config_json(env_config, out / "env_config.json")
 
     t_build = time.perf_counter()
-    env = build_env(config)
+    env = build_env(config, workers=workers)
     trainer = make_train(config, env, devices=use)
     base_key = jax.random.PRNGKey(config.seed)
     if resume and ckpts:
