@@ -15,13 +15,12 @@ import pytest
 
 from envkit import tiny_env, tiny_episode
 from longhot_mjx.agents.networks import NetworkConfig
-from longhot_mjx.env.config import load_env_config
 from longhot_mjx.env.objectnav import ObjectNavConfig, ObjectNavEnv
 from longhot_mjx.env.pool import build_pool
 from longhot_mjx.errors import CheckpointError, ConfigError
 from longhot_mjx.evaluation.evaluate import evaluate_pool
 from longhot_mjx.training.checkpoint import load_policy, resume_runner, save_runner
-from longhot_mjx.training.ppo import TrainConfig, load_train_config, make_train, mean_return
+from longhot_mjx.training.ppo import TrainConfig, load_task_config, load_train_config, make_train, mean_return
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "train"
 UPDATES = 30
@@ -87,17 +86,13 @@ def test_update_is_deterministic_and_steppable(trainer):
     assert not np.array_equal(jax.tree.leaves(a1.params)[0], jax.tree.leaves(c1.params)[0])
 
 
-@pytest.mark.parametrize("name", ["nomap", "oraclemap_occ", "oraclemap_occ_obj"])
+@pytest.mark.parametrize("name", ["nomap", "oraclemap_occ", "oraclemap_occ_obj", "objectnav"])
 def test_train_configs_load(name):
     cfg = load_train_config(CONFIGS / f"{name}.yaml")
     assert cfg.agent == name
-    assert (cfg.lr, cfg.clip_eps, cfg.update_epochs, cfg.num_minibatches, cfg.num_steps) == (
-        2.5e-4,
-        0.2,
-        2,
-        4,
-        128,
-    )
+    # MultiON's hyper-parameters (SPEC §7); the batch is sized for thousands of worlds: 16 minibatches
+    # of 128 worlds instead of 4 of MultiON's few.
+    assert (cfg.lr, cfg.clip_eps, cfg.update_epochs, cfg.num_steps) == (2.5e-4, 0.2, 2, 128)
     assert (cfg.gamma, cfg.gae_lambda, cfg.ent_coef, cfg.vf_coef, cfg.max_grad_norm) == (
         0.99,
         0.95,
@@ -105,8 +100,12 @@ def test_train_configs_load(name):
         0.5,
         0.2,
     )
-    env = load_env_config(cfg.env_config, cfg.env_overrides)
-    assert env.oracle_map == {"nomap": "none", "oraclemap_occ": "occ", "oraclemap_occ_obj": "occ_obj"}[name]
+    assert (cfg.num_envs, cfg.num_minibatches, cfg.total_env_steps) == (2048, 16, 40_000_000)
+    env = load_task_config(cfg)
+    assert env.resolution == 64 and env.render and env.collision == "analytic"
+    if name != "objectnav":
+        omap = {"nomap": "none", "oraclemap_occ": "occ", "oraclemap_occ_obj": "occ_obj"}[name]
+        assert env.oracle_map == omap
 
 
 def test_bad_train_configs_raise(tmp_path):

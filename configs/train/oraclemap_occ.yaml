@@ -3,21 +3,24 @@
 agent: oraclemap_occ
 # The transport env: the packaged configs/env/transport.yaml with these overrides (64x64 RGB-D).
 env_config: null
-env_overrides: ["resolution=64", "render=true", "oracle_map=occ"]
+# Collision "analytic" is the exact disc-box test (equal to MJX's, tested) and ~10% faster.
+env_overrides: ["resolution=64", "render=true", "oracle_map=occ", "collision=analytic"]
 # Training episodes: sample_episodes(split, level, num_episodes, K, episode_seed).
 split: train
 level: default
 num_episodes: 1000
 episode_seed: 0
 seed: 0
-# Worlds stepped together (a throughput setting: raise it on a GPU) and rollout length.
-num_envs: 256
+# Worlds stepped together (sized for one H100/H200; on a CPU pass e.g. num_envs=64) and rollout length.
+num_envs: 2048
 num_steps: 128
 # The paper trains about 40M env steps.
 total_env_steps: 40000000
 # MultiON's PPO hyper-parameters (SPEC §7).
 update_epochs: 2
-num_minibatches: 4
+# MultiON uses 4 minibatches of a 16-world batch; with 2,048 worlds, 16 minibatches of 128 worlds keep
+# 32 gradient steps per 262K-step update.
+num_minibatches: 16
 lr: 2.5e-4
 anneal_lr: true
 clip_eps: 0.2

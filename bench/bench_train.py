@@ -1,0 +1,82 @@
+"""End-to-end PPO training throughput: env + rendering + policy inference + the PPO update, env steps/s.
+
+For each batch size, one `Trainer` of the given train config (its episode pool built once) runs `--updates`
+updates after a first, compiling one; each timed update ends when its metrics reach the host. The rate is
+num_envs x num_steps / (median update time). Printed and appended as JSON lines with the device and commit.
+
+    python bench/bench_train.py --config configs/train/nomap.yaml --worlds 1024 2048 4096 [--updates 3]
+        [--episodes 200] [--workers 16] [--out results.jsonl] [KEY=VALUE ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import statistics
+import time
+
+import jax
+
+from longhot_mjx import provenance
+from longhot_mjx.training.ppo import build_env, load_train_config, make_train
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", required=True)
+    ap.add_argument("overrides", nargs="*")
+    ap.add_argument("--worlds", type=int, nargs="+", default=[2048])
+    ap.add_argument("--updates", type=int, default=3)
+    ap.add_argument("--episodes", type=int, default=200, help="episodes in the pool")
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args()
+
+    base = load_train_config(args.config, [*args.overrides, f"num_episodes={args.episodes}"])
+    env = build_env(base, workers=args.workers)
+    for worlds in args.worlds:
+        minibatches = max(1, min(base.num_minibatches, worlds // 128))
+        cfg = dataclasses.replace(base, num_envs=worlds, num_minibatches=minibatches)
+        trainer = make_train(cfg, env)
+        runner = trainer.init(jax.random.PRNGKey(0))
+        t0 = time.perf_counter()
+        runner, m = trainer.update(runner)
+        jax.device_get(m)
+        compile_s = time.perf_counter() - t0
+        times = []
+        for _ in range(args.updates):
+            t0 = time.perf_counter()
+            runner, m = trainer.update(runner)
+            jax.device_get(m)
+            times.append(time.perf_counter() - t0)
+        row = {
+            "bench": "train",
+            "agent": cfg.agent,
+            "worlds": worlds,
+            "num_steps": cfg.num_steps,
+            "num_minibatches": cfg.num_minibatches,
+            "update_epochs": cfg.update_epochs,
+            "resolution": trainer.env.unwrapped.config.resolution,
+            "env_steps_per_update": worlds * cfg.num_steps,
+            "median_update_s": statistics.median(times),
+            "env_steps_per_s": worlds * cfg.num_steps / statistics.median(times),
+            "first_update_s": compile_s,
+            "devices": len(trainer.devices),
+            "device": provenance.device(),
+            "commit": provenance.commit(),
+        }
+        print(
+            f"{cfg.agent} {worlds} worlds x {cfg.num_steps} steps, {cfg.num_minibatches} minibatches: "
+            f"{row['env_steps_per_s'] / 1e3:.1f}K env steps/s (update {row['median_update_s']:.2f} s, "
+            f"first {compile_s:.1f} s) on {row['device']}",
+            flush=True,
+        )
+        if args.out:
+            with open(args.out, "a") as f:
+                f.write(json.dumps(row) + "\n")
+        del trainer, runner
+
+
+if __name__ == "__main__":
+    main()
