@@ -20,6 +20,7 @@ import os
 import re
 import shutil
 import signal
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -209,7 +210,18 @@ def run_training(
         "device": provenance.device(),
         "commit": provenance.commit(),
     }
-    from longhot_mjx.evaluation.evaluate import write_json
-
-    write_json(out / "summary.json", summary)
+    _write_json(out / "summary.json", summary)
     return summary
+
+
+def _write_json(path: Path, doc: dict) -> None:
+    """JSON to `path` through a temporary file and a rename."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(doc, f, indent=1)
+            f.write("\n")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
