@@ -42,6 +42,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch", type=_positive, default=256, help="worlds stepped together")
     parser.add_argument("--workers", type=_positive, default=2, help="host processes for episodes and fields")
     parser.add_argument("--out", required=True, help="output folder for metrics.json")
+    parser.add_argument(
+        "--video",
+        type=_non_negative,
+        default=0,
+        metavar="K",
+        help="also write videos of the first K episodes to OUT/videos/episode_XXXX.mp4",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -77,10 +84,14 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         workers=args.workers,
         source=source,
+        videos=args.video,
+        video_dir=Path(args.out) / "videos",
     )
     doc["env_config"] = dataclasses.asdict(config)
     out = Path(args.out) / "metrics.json"
     write_json(out, doc)
     print(format_table([doc]))
     print(f"\n{doc['episodes']} episodes in {doc['seconds']:.1f} s on {doc['device']}; wrote {out}")
+    for v in doc.get("videos", []):
+        print(f"wrote {v['file']} ({v['frames']} frames)")
     return 0

@@ -12,7 +12,7 @@ import json
 import os
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +31,18 @@ from longhot_mjx.evaluation.methods import Policy, make_policy
 RECORD_KEYS = (*METRIC_NAMES, "g_pl", "steps")
 
 
+def rollout_step(env: VmapWrapper, policy: Policy) -> Callable[[tuple], tuple]:
+    """One step of a batched rollout: ``(state, policy carry, key) -> (state, policy carry, key)``."""
+
+    def body(carry):
+        state, pcarry, key = carry
+        key, sub = jax.random.split(key)
+        action, pcarry = policy.act(state, pcarry, sub)
+        return env.step(state, action), pcarry, key
+
+    return body
+
+
 def rollout_batch(
     env: VmapWrapper, policy: Policy, episodes: jnp.ndarray, key: jax.Array
 ) -> dict[str, jnp.ndarray]:
@@ -42,14 +54,30 @@ def rollout_batch(
         state, _, _ = carry
         return ~jnp.all(state.pipeline_state.done)
 
-    def body(carry):
-        state, pcarry, key = carry
-        key, sub = jax.random.split(key)
-        action, pcarry = policy.act(state, pcarry, sub)
-        return env.step(state, action), pcarry, key
-
-    state, _, _ = jax.lax.while_loop(cond, body, (state, policy.init(batch), key))
+    state, _, _ = jax.lax.while_loop(cond, rollout_step(env, policy), (state, policy.init(batch), key))
     return {k: state.metrics[k] for k in RECORD_KEYS}
+
+
+def batch_schedule(size: int, batch_size: int, seed: int) -> Iterator[tuple[np.ndarray, int, jax.Array]]:
+    """The batches of an evaluation of `size` pool episodes, in order.
+
+    Yields (pool indices int (B,) with B = min(batch_size, size), the number of leading indices that
+    are real (the last batch is padded with repeats), the batch's key).
+    """
+    batch = min(batch_size, size)
+    key = jax.random.PRNGKey(seed)
+    for start in range(0, size, batch):
+        key, sub = jax.random.split(key)
+        yield np.arange(start, start + batch) % size, min(batch, size - start), sub
+
+
+def make_rollout(
+    method: str, pool: EpisodePool, config: EnvConfig, checkpoint: str | None = None
+) -> tuple[Policy, VmapWrapper]:
+    """The policy of `method` and the batched environment it runs in (with the policy's env overrides)."""
+    policy = make_policy(method, pool, config, checkpoint)
+    config = dataclasses.replace(config, **policy.env_overrides)
+    return policy, VmapWrapper(TransportEnv(pool, config))
 
 
 def evaluate_pool(
@@ -61,18 +89,12 @@ def evaluate_pool(
     seed: int = 0,
 ) -> list[dict[str, Any]]:
     """Per-episode records of `method` on every episode of `pool`."""
-    policy = make_policy(method, pool, config, checkpoint)
-    config = dataclasses.replace(config, **policy.env_overrides)
-    env = VmapWrapper(TransportEnv(pool, config))
-    batch = min(batch_size, pool.size)
+    policy, env = make_rollout(method, pool, config, checkpoint)
     run = jax.jit(lambda eps, key: rollout_batch(env, policy, eps, key))
     records: list[dict[str, Any]] = []
-    key = jax.random.PRNGKey(seed)
-    for start in range(0, pool.size, batch):
-        idx = np.arange(start, start + batch) % pool.size
-        key, sub = jax.random.split(key)
+    for idx, real, sub in batch_schedule(pool.size, batch_size, seed):
         out = jax.device_get(run(jnp.asarray(idx, jnp.int32), sub))
-        for j, ep in enumerate(idx[: min(batch, pool.size - start)]):
+        for j, ep in enumerate(idx[:real]):
             rec: dict[str, Any] = {"episode_id": pool.episode_ids[ep], "scene_id": pool.scene_ids[ep]}
             rec.update({k: float(out[k][j]) for k in RECORD_KEYS})
             rec["g_ref"] = float(pool.g_ref[ep])
@@ -146,11 +168,34 @@ def evaluate_episodes(
     seed: int = 0,
     workers: int = 1,
     source: dict[str, Any] | None = None,
+    videos: int = 0,
+    video_dir: str | Path | None = None,
 ) -> dict[str, Any]:
-    """Build the pool of `episodes`, evaluate `method` on it and return the metrics document."""
+    """Build the pool of `episodes`, evaluate `method` on it and return the metrics document.
+
+    With `videos` = V > 0, the first V episodes are also recorded as videos into `video_dir`
+    (`evaluation.video.write_episode_videos`), listed under the document's ``"videos"``; ``"seconds"``
+    counts the evaluation only.
+    """
+    from longhot_mjx.evaluation.video import check_video_request, write_episode_videos
+
+    check_video_request(videos, len(episodes), video_dir)
     t0 = time.perf_counter()
     pool = build_pool(episodes, workers=workers)
     records = evaluate_pool(method, pool, config, checkpoint=checkpoint, batch_size=batch_size, seed=seed)
-    return summarize(
+    doc = summarize(
         method, records, config, checkpoint=checkpoint, source=source, seconds=time.perf_counter() - t0
     )
+    if videos:
+        doc["videos"] = write_episode_videos(
+            method,
+            pool,
+            config,
+            videos,
+            Path(video_dir),
+            checkpoint=checkpoint,
+            batch_size=batch_size,
+            seed=seed,
+            records=records,
+        )
+    return doc
