@@ -115,6 +115,17 @@ def test_window_is_a_consistent_crop():
     assert m.window(margin=0.5) is not win and m.state_at(np.array([1.5, 1.0])) == OCCUPIED
 
 
+def test_felt_obstacles_stay_whatever_the_depth_shows():
+    m = ExploredMap()
+    m.mark_obstacle(np.array([[1.0, 0.0], [1.0, 0.1]]))
+    for _ in range(20):
+        m.update(synthetic_depth(64, 64, None), [0.0, 0.0, 0.0])  # sees the floor through them
+    assert m.state_at(np.array([[1.0, 0.0], [1.0, 0.1]])).tolist() == [OCCUPIED, OCCUPIED]
+    assert m.state_at(np.array([1.0, 0.2])) == FREE
+    m.reset()
+    assert (m.state == UNKNOWN).all() and m.observed_bounds is None
+
+
 def test_bad_input_is_rejected():
     m = ExploredMap()
     good = synthetic_depth(8, 8, 2.0)

@@ -31,6 +31,10 @@ and ``camera_height + v d`` above the floor. Then:
   cell hit often needs up to nine frames of free views to clear (a wall is not eroded by rays grazing it,
   a picked object's cells clear once seen empty).
 
+Collisions (`ExploredMap.mark_obstacle`): a FORWARD that was blocked proves a wall or furniture box there
+(objects do not block motion), whatever the depth showed, so cells marked this way stay OCCUPIED for the
+rest of the episode.
+
 Objects: the task's cylinders (radius 0.2 m, height 0.8 m) reach into the obstacle band, so the map marks
 them occupied like furniture, although they do not block motion (depth alone cannot tell them apart). A
 planner therefore goes around them, and a goal on an object is snapped to the nearest reachable free cell
@@ -264,6 +268,7 @@ class ExploredMap:
         self.origin = np.full(2, -n * self.cell_size / 2)
         self._state = np.zeros(self.shape, np.int8)
         self._evidence = np.zeros(self.shape, np.int8)
+        self._felt = np.zeros(self.shape, bool)
         self._bounds: list[int] | None = None
         self._tables: dict[tuple[int, int], _RayTable] = {}
         self._window_cache: tuple[tuple[int, int], MapWindow] | None = None
@@ -347,6 +352,7 @@ class ExploredMap:
         """Forget everything (a new episode)."""
         self._state[:] = UNKNOWN
         self._evidence[:] = 0
+        self._felt[:] = False
         self._bounds = None
         self._window_cache = None
         self.version += 1
@@ -421,12 +427,14 @@ class ExploredMap:
         )
 
     def mark_obstacle(self, xy: np.ndarray) -> None:
-        """Add one frame's hit evidence to the cells under map-frame points ``(..., 2)`` (a collision)."""
+        """Make the cells under map-frame points ``(..., 2)`` occupied for good (a collision felt there)."""
         pts = np.asarray(xy, np.float64).reshape(-1, 2)
         if not np.isfinite(pts).all():
             raise ValueError("obstacle points must be finite")
+        iy, ix = self._points_to_cells(pts[:, 0], pts[:, 1])
+        self._felt[iy, ix] = True
         empty = np.zeros(0, np.int64)
-        self._fold(self._points_to_cells(pts[:, 0], pts[:, 1]), (empty, empty))
+        self._fold((iy, ix), (empty, empty))
 
     # ----------------------------------------------------------------------------------------- internals
     def _table(self, hw: tuple[int, int]) -> _RayTable:
@@ -478,7 +486,8 @@ class ExploredMap:
         self._evidence[y0:y1, x0:x1] = ev
         st = self._state[y0:y1, x0:x1]
         seen = (st != UNKNOWN) | hit | miss
-        st[...] = np.where(seen, np.where(ev > 0, OCCUPIED, FREE), UNKNOWN)
+        occupied = (ev > 0) | self._felt[y0:y1, x0:x1]
+        st[...] = np.where(seen, np.where(occupied, OCCUPIED, FREE), UNKNOWN)
         if self._bounds is None:
             self._bounds = [y0, y1, x0, x1]
         else:
