@@ -1,0 +1,755 @@
+"""Supervised training of HTP's object-closeness predictor F_O (paper §3.1.2), data made inside `jit`.
+
+Frames (jittable, `sample_frames`): each frame draws an episode of an `EpisodePool`, hides each target and
+the container with probability `hide_prob` (as if picked or delivered: not rendered, label 0), and an
+agent pose. With probability `near_fraction` the pose is near an object still in the scene (planar offset
+uniform in [near_min, near_max] m, yaw facing the object within +-`yaw_jitter_deg`), else uniform over the
+episode's navigable cells with a uniform yaw; candidate positions off the navigable grid are redrawn
+(`tries` per frame, falling back to a uniform pose, then to the episode's start). The frame is rendered by
+the environment's in-jit ray caster (`render.pooled.render_scene` + `render.raycast.render`), so F_O
+sees exactly what the policies see.
+
+Labels (`closeness_label`): ``max(1 - d / 5, 0)`` for an object in the scene that the frame shows, 0 for
+every other output. Choices left open by the paper ("d is the true distance to the object"):
+
+* d is the **planar Euclidean** distance from the agent to the object's centre (``distance: euclidean``,
+  default), the measure of the pickup rule (SPEC §4), so F_O^th = 0.7 <=> d <= 1.5 m = R means "within
+  pickup range" exactly. A geodesic d (``distance: geodesic``, from the pool's distance fields) differs
+  only where the straight line is blocked by something lower than the camera (furniture), a difference the
+  image barely shows and the pickup rule ignores.
+* "Invisible" means not shown: an object is *seen* when at least `min_visible_pixels` pixels of the frame
+  show its surface within `max_depth` (the renderer's class image names targets, container and goal; a
+  target pixel is assigned to the target whose cylinder contains the pixel's back-projected hit point).
+  Out of view, occluded by walls or furniture, or beyond 5 m all give 0 (SPEC §7's "found").
+
+Loss: binary cross-entropy of the logits against the soft labels (``loss: bce``, default). Its expected
+value is minimised at p = E[label | image], like MSE, but its gradient does not vanish where the sigmoid
+saturates (the ~90% of outputs whose label is 0 push the logits far negative, where MSE's gradient is
+~p(1-p) small and a later visible object would be learnt slowly); ``loss: mse`` is available.
+
+Training (`make_closeness_train`): Adam (gradient-norm clipping, optional cosine decay); a chunk of
+`steps_per_call` steps, each sampling a fresh batch, runs as one jitted `lax.scan`. Evaluation
+(`evaluate_closeness`): a fixed set of frames from held-out episodes (the val split), MAE (over all
+outputs and over the seen ones) and precision / recall / F1 of the decision "score >= F_O^th" against
+"label >= 0.7", overall and per object type.
+
+Entry point (host):
+
+  python -m longhot_mjx.training.supervised --config configs/train/closeness.yaml --out DIR [key=value ...]
+
+trains, prints progress, writes ``DIR/checkpoint`` (`closeness.save_closeness`) and ``DIR/metrics.json``.
+Host-only: `ClosenessTrainer.train`, `evaluate_closeness`, `build_pools`, `main`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+
+from longhot_mjx.agents.htp.closeness import (
+    NUM_OUTPUTS,
+    OUTPUT_NAMES,
+    ClosenessConfig,
+    closeness_label,
+    closeness_logits,
+    init_closeness,
+    save_closeness,
+)
+from longhot_mjx.config import load_config, to_dict
+from longhot_mjx.env.objectnav import object_distances, object_positions, object_slots
+from longhot_mjx.env.pool import FAR, EpisodePool
+from longhot_mjx.env.rules import DELIVERED, IN_SCENE, initial_world, wrap_angle
+from longhot_mjx.errors import ConfigError, EpisodeError, LongHotError
+from longhot_mjx.render import raycast
+from longhot_mjx.render.camera import CameraConfig
+from longhot_mjx.render.pooled import render_scene
+from longhot_mjx.scenes import objects
+
+#: Slack (m) beyond the cylinder radius within which a target pixel's hit point is assigned to a target.
+HIT_TOLERANCE = 0.05
+_HIT_RADIUS2 = (objects.OBJECT_RADIUS + HIT_TOLERANCE) ** 2
+
+
+@dataclasses.dataclass(frozen=True)
+class SamplingConfig:
+    """How training and evaluation frames are drawn (see the module docstring)."""
+
+    #: Share of frames posed near an object (the rest uniform over navigable cells).
+    near_fraction: float = 0.6
+    near_min: float = 0.25
+    near_max: float = 5.0
+    #: Yaw of a near frame: facing the object, plus a uniform offset within +- this (the FOV is 90 deg).
+    yaw_jitter_deg: float = 60.0
+    #: Probability that each target, and the container, is out of the scene (picked or delivered).
+    hide_prob: float = 0.2
+    #: Pixels of an object that make it "seen".
+    min_visible_pixels: int = 1
+    distance: Literal["euclidean", "geodesic"] = "euclidean"
+    #: Candidate positions per frame before falling back.
+    tries: int = 16
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.near_fraction <= 1 or not 0 <= self.hide_prob <= 1:
+            raise ValueError("near_fraction and hide_prob must be in [0, 1]")
+        if not 0 <= self.near_min < self.near_max:
+            raise ValueError(f"need 0 <= near_min < near_max, got {self.near_min}, {self.near_max}")
+        if self.yaw_jitter_deg < 0 or self.min_visible_pixels < 1 or self.tries < 1:
+            raise ValueError("yaw_jitter_deg must be >= 0, min_visible_pixels and tries >= 1")
+        if self.distance not in ("euclidean", "geodesic"):
+            raise ValueError(f"distance must be euclidean or geodesic, got {self.distance!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ClosenessTrainConfig:
+    """One F_O training run; YAML twin ``configs/train/closeness.yaml``."""
+
+    network: ClosenessConfig = dataclasses.field(default_factory=ClosenessConfig)
+    sampling: SamplingConfig = dataclasses.field(default_factory=SamplingConfig)
+    #: Episodes: `sample_episodes(split, level, num_episodes, num_objects, episode_seed)`, and the same of
+    #: `val_split` with `val_episodes` for evaluation (held-out scenes).
+    split: str = "train"
+    val_split: str = "val"
+    level: str = "default"
+    num_objects: int = 4
+    num_episodes: int = 1000
+    val_episodes: int = 200
+    episode_seed: int = 0
+    #: Processes for episode sampling and geodesic fields (results do not depend on it).
+    workers: int = 1
+    seed: int = 0
+    batch_size: int = 256
+    num_steps: int = 20000
+    #: Steps per jitted call (one `lax.scan`); progress is printed between calls.
+    steps_per_call: int = 200
+    lr: float = 3e-4
+    lr_schedule: Literal["constant", "cosine"] = "cosine"
+    max_grad_norm: float = 1.0
+    loss: Literal["bce", "mse"] = "bce"
+    eval_frames: int = 8192
+    eval_batch: int = 512
+    #: Sampling of the evaluation frames: `sampling` with this near_fraction (None: the same).
+    eval_near_fraction: float | None = None
+    #: Non-wall objects the ray caster tests per column (`raycast.render`'s `layers`).
+    render_layers: int = raycast.DEFAULT_LAYERS
+
+    def __post_init__(self) -> None:
+        for name in ("num_objects", "num_episodes", "val_episodes", "workers", "batch_size", "num_steps"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        for name in ("steps_per_call", "eval_frames", "eval_batch"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if not 1 <= self.num_objects <= objects.K_MAX:
+            raise ValueError(f"num_objects must be in 1..{objects.K_MAX}, got {self.num_objects}")
+        if self.lr <= 0 or self.max_grad_norm <= 0:
+            raise ValueError("lr and max_grad_norm must be positive")
+        if self.eval_near_fraction is not None and not 0 <= self.eval_near_fraction <= 1:
+            raise ValueError(f"eval_near_fraction must be in [0, 1], got {self.eval_near_fraction}")
+        if not 1 <= self.render_layers <= raycast.MAX_LAYERS:
+            raise ValueError(f"render_layers must be in 1..{raycast.MAX_LAYERS}, got {self.render_layers}")
+
+    @property
+    def camera(self) -> CameraConfig:
+        """The camera of the frames: the network's resolution and depth clip, the env's optics."""
+        r = self.network.resolution
+        return CameraConfig(height_px=r, width_px=r, max_depth=self.network.max_depth)
+
+    @property
+    def eval_sampling(self) -> SamplingConfig:
+        """`sampling` with `eval_near_fraction` applied."""
+        if self.eval_near_fraction is None:
+            return self.sampling
+        return dataclasses.replace(self.sampling, near_fraction=self.eval_near_fraction)
+
+
+def load_closeness_train_config(path: str | os.PathLike | None = None, overrides=()) -> ClosenessTrainConfig:
+    """A `ClosenessTrainConfig` from YAML (e.g. ``configs/train/closeness.yaml``) and dotted overrides."""
+    return load_config(ClosenessTrainConfig, path, overrides)
+
+
+# -- frames (jittable) ---------------------------------------------------------------------------
+
+
+@struct.dataclass
+class ClosenessBatch:
+    """B labelled frames (leading axis B; the 10 outputs ordered as `closeness.OUTPUT_NAMES`).
+
+    Attributes:
+      rgb: uint8 (B, R, R, 3). depth: float32 (B, R, R, 1) planar depth (m), clipped to max_depth.
+      labels: float32 (B, 10) closeness labels.
+      distance: float32 (B, 10) the distance the label uses (m); `FAR` for objects not in the scene.
+      seen: bool (B, 10) the object is in the scene and shown by the frame.
+      present: bool (B, 10) the object is in the scene (in the episode, not hidden).
+      pose: float32 (B, 3) agent x, y, yaw. episode: int32 (B,) pool index.
+    """
+
+    rgb: jax.Array
+    depth: jax.Array
+    labels: jax.Array
+    distance: jax.Array
+    seen: jax.Array
+    present: jax.Array
+    pose: jax.Array
+    episode: jax.Array
+
+
+def navigable_boxes(pool: EpisodePool) -> jax.Array:
+    """int32 (P, 4): each episode's navigable cells lie in rows lo_y..hi_y and columns lo_x..hi_x.
+
+    Returned as (lo_x, lo_y, hi_x, hi_y); uniform candidates are drawn inside it, not over the padded grid.
+    """
+    nav = jnp.asarray(pool.navigable)
+    if not bool(jnp.all(jnp.any(nav, axis=(1, 2)))):
+        raise EpisodeError("an episode of the pool has no navigable cell")
+
+    def span(any_: jax.Array) -> tuple[jax.Array, jax.Array]:
+        n = any_.shape[-1]
+        return jnp.argmax(any_, axis=-1), n - 1 - jnp.argmax(any_[..., ::-1], axis=-1)
+
+    x0, x1 = span(jnp.any(nav, axis=1))
+    y0, y1 = span(jnp.any(nav, axis=2))
+    return jnp.stack([x0, y0, x1, y1], axis=-1).astype(jnp.int32)
+
+
+def _is_navigable(pool: EpisodePool, ep: jax.Array, xy: jax.Array) -> jax.Array:
+    """bool (...): the cell under each point (..., 2) is on episode `ep`'s grid and navigable."""
+    h, w = pool.navigable.shape[-2:]
+    ij = jnp.floor((xy - pool.grid_origin[ep]) / pool.cell_size).astype(jnp.int32)
+    inside = (ij[..., 0] >= 0) & (ij[..., 0] < w) & (ij[..., 1] >= 0) & (ij[..., 1] < h)
+    ix, iy = jnp.clip(ij[..., 0], 0, w - 1), jnp.clip(ij[..., 1], 0, h - 1)
+    return inside & pool.navigable[ep, iy, ix]
+
+
+def _first_valid(points: jax.Array, ok: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The first point (2,) of points (T, 2) with ok (T,) set, and whether there was one."""
+    i = jnp.argmax(ok)
+    return points[i], ok[i]
+
+
+def sample_pose(
+    pool: EpisodePool,
+    ep: jax.Array,
+    present: jax.Array,
+    key: jax.Array,
+    sampling: SamplingConfig,
+    nav_box: jax.Array,
+) -> jax.Array:
+    """float32 (3,) a pose on episode `ep`'s navigable grid (see the module docstring; jittable).
+
+    `present` bool (K + 2,) marks the objects (targets, container, goal) a near pose may be drawn around;
+    `nav_box` is `navigable_boxes(pool)`.
+    """
+    k_u, k_uj, k_obj, k_r, k_a, k_yaw, k_mode, k_uyaw = jax.random.split(key, 8)
+    t = sampling.tries
+    lo, hi = nav_box[ep, :2], nav_box[ep, 2:]
+    cells = jax.random.randint(k_u, (t, 2), lo, hi + 1)
+    uni = pool.grid_origin[ep] + (cells + jax.random.uniform(k_uj, (t, 2))) * pool.cell_size
+    uni_xy, uni_ok = _first_valid(uni, _is_navigable(pool, ep, uni))
+    uni_xy = jnp.where(uni_ok, uni_xy, pool.start_pose[ep, :2])
+
+    obj_xy = object_positions(pool, ep)
+    target = obj_xy[jax.random.categorical(k_obj, jnp.where(present, 0.0, -jnp.inf))]
+    r = jax.random.uniform(k_r, (t,), minval=sampling.near_min, maxval=sampling.near_max)
+    a = jax.random.uniform(k_a, (t,), minval=-jnp.pi, maxval=jnp.pi)
+    near = target + r[:, None] * jnp.stack([jnp.cos(a), jnp.sin(a)], axis=-1)
+    near_xy, near_ok = _first_valid(near, _is_navigable(pool, ep, near))
+
+    use_near = near_ok & (jax.random.uniform(k_mode) < sampling.near_fraction)
+    jitter = math.radians(sampling.yaw_jitter_deg)
+    bearing = jnp.arctan2(target[1] - near_xy[1], target[0] - near_xy[0])
+    near_yaw = bearing + jax.random.uniform(k_yaw, minval=-jitter, maxval=jitter)
+    uni_yaw = jax.random.uniform(k_uyaw, minval=-jnp.pi, maxval=jnp.pi)
+    xy = jnp.where(use_near, near_xy, uni_xy)
+    yaw = wrap_angle(jnp.where(use_near, near_yaw, uni_yaw))
+    return jnp.concatenate([xy, yaw[None]]).astype(jnp.float32)
+
+
+def seen_pixels(
+    cls: jax.Array,
+    depth: jax.Array,
+    pose: jax.Array,
+    target_xy: jax.Array,
+    target_present: jax.Array,
+    camera: CameraConfig,
+) -> jax.Array:
+    """int32 (K + 2,): pixels of a frame showing each target, the container and the goal (jittable).
+
+    Args:
+      cls: int (R, R) the renderer's class image. depth: float32 (R, R) planar depth (m).
+      pose: float32 (3,) the camera's x, y, yaw. target_xy: float32 (K, 2); target_present: bool (K,).
+      camera: the frame's camera (static).
+    Only pixels nearer than ``camera.max_depth`` count. A target pixel goes to the present target whose
+    cylinder (radius + `HIT_TOLERANCE`) holds the pixel's hit point, back-projected from its depth.
+    """
+    u = jnp.asarray(raycast.pixel_slopes(camera)[0])  # (W,)
+    fx, fy = jnp.cos(pose[2]), jnp.sin(pose[2])
+    # The renderer's column ray: forward + u * right, right = (sin, -cos); depth is its parameter.
+    px = pose[0] + depth * (fx + u * fy)[None, :]
+    py = pose[1] + depth * (fy - u * fx)[None, :]
+    near = depth < camera.max_depth
+    d2 = (px[..., None] - target_xy[:, 0]) ** 2 + (py[..., None] - target_xy[:, 1]) ** 2  # (H, W, K)
+    d2 = jnp.where(target_present, d2, jnp.inf)
+    owner = jnp.argmin(d2, axis=-1)
+    on_target = (cls == objects.CLASS_TARGET) & near & (jnp.min(d2, axis=-1) <= _HIT_RADIUS2)
+    k = target_xy.shape[0]
+    per_target = jnp.sum(jax.nn.one_hot(owner, k, dtype=jnp.int32) * on_target[..., None], axis=(0, 1))
+    container = jnp.sum((cls == objects.CLASS_CONTAINER) & near)
+    goal = jnp.sum((cls == objects.CLASS_GOAL) & near)
+    return jnp.concatenate([per_target, container[None], goal[None]]).astype(jnp.int32)
+
+
+def frame_at(
+    pool: EpisodePool,
+    ep: jax.Array,
+    pose: jax.Array,
+    hidden: jax.Array,
+    camera: CameraConfig,
+    sampling: SamplingConfig = SamplingConfig(),
+    label_range: float = 5.0,
+    layers: int = raycast.DEFAULT_LAYERS,
+) -> ClosenessBatch:
+    """One labelled frame (fields without the batch axis) of episode `ep` seen from `pose` (jittable).
+
+    `hidden` bool (K + 1,): targets, then the container, that are out of the scene. The goal is always in.
+    """
+    ep = jnp.asarray(ep, jnp.int32)
+    pose = jnp.asarray(pose, jnp.float32)
+    k = pool.num_objects
+    world = initial_world(ep, pose, pool.targets[ep], pool.container[ep])
+    world = world.replace(
+        target_status=jnp.where(hidden[:k], DELIVERED, IN_SCENE).astype(jnp.int32),
+        container_held=hidden[k],
+    )
+    rgb, depth, cls = raycast.render(render_scene(pool, world), world.pose, camera, layers=layers)
+    present = jnp.concatenate([~hidden, jnp.ones((1,), bool)])  # (K + 2,)
+    pixels = seen_pixels(cls, depth, world.pose, pool.targets[ep], present[:k], camera)
+    seen = present & (pixels >= sampling.min_visible_pixels)
+    if sampling.distance == "geodesic":
+        dist = object_distances(pool, ep, world.pose[:2])
+    else:
+        dist = jnp.linalg.norm(object_positions(pool, ep) - world.pose[:2], axis=-1)
+    labels = closeness_label(dist, seen, label_range)
+    slots = object_slots(pool, ep)
+    return ClosenessBatch(
+        rgb=rgb,
+        depth=depth[..., None],
+        labels=jnp.zeros(NUM_OUTPUTS, jnp.float32).at[slots].set(labels),
+        distance=jnp.full(NUM_OUTPUTS, FAR, jnp.float32).at[slots].set(jnp.where(present, dist, FAR)),
+        seen=jnp.zeros(NUM_OUTPUTS, bool).at[slots].set(seen),
+        present=jnp.zeros(NUM_OUTPUTS, bool).at[slots].set(present),
+        pose=world.pose,
+        episode=ep,
+    )
+
+
+def sample_frames(
+    pool: EpisodePool,
+    key: jax.Array,
+    batch_size: int,
+    camera: CameraConfig,
+    sampling: SamplingConfig,
+    nav_box: jax.Array,
+    label_range: float = 5.0,
+    layers: int = raycast.DEFAULT_LAYERS,
+) -> ClosenessBatch:
+    """`batch_size` random labelled frames of `pool` (jittable; same key, same batch).
+
+    `nav_box` is `navigable_boxes(pool)` (computed once on the host).
+    """
+    k = pool.num_objects
+
+    def one(key: jax.Array) -> ClosenessBatch:
+        k_ep, k_hide, k_pose = jax.random.split(key, 3)
+        ep = jax.random.randint(k_ep, (), 0, pool.size)
+        hidden = jax.random.uniform(k_hide, (k + 1,)) < sampling.hide_prob
+        present = jnp.concatenate([~hidden, jnp.ones((1,), bool)])
+        pose = sample_pose(pool, ep, present, k_pose, sampling, nav_box)
+        return frame_at(pool, ep, pose, hidden, camera, sampling, label_range, layers)
+
+    return jax.vmap(one)(jax.random.split(key, batch_size))
+
+
+# -- training ------------------------------------------------------------------------------------
+
+
+def closeness_loss(logits: jax.Array, labels: jax.Array, kind: str = "bce") -> jax.Array:
+    """Mean loss float32 () of logits (B, 10) against labels (B, 10): "bce" (soft-label) or "mse"."""
+    if kind == "bce":
+        return jnp.mean(optax.sigmoid_binary_cross_entropy(logits, labels))
+    if kind == "mse":
+        return jnp.mean((jax.nn.sigmoid(logits) - labels) ** 2)
+    raise ConfigError(f"unknown closeness loss {kind!r}; known: bce, mse")
+
+
+@struct.dataclass
+class ClosenessTrainState:
+    """params, optimiser state, PRNG key and int32 () steps done."""
+
+    params: Any
+    opt_state: Any
+    rng: jax.Array
+    step: jax.Array
+
+
+def make_optimizer(config: ClosenessTrainConfig) -> optax.GradientTransformation:
+    """Adam with global-norm clipping; constant or cosine-decayed learning rate over `num_steps`."""
+    lr = config.lr
+    if config.lr_schedule == "cosine":
+        lr = optax.cosine_decay_schedule(config.lr, config.num_steps)
+    return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), optax.adam(lr))
+
+
+@dataclasses.dataclass(frozen=True)
+class ClosenessTrainer:
+    """The functions of one run over a training pool (see `make_closeness_train`)."""
+
+    config: ClosenessTrainConfig
+    pool: EpisodePool
+    init: Callable[[jax.Array], ClosenessTrainState]
+    #: (state, pool, nav_box) -> (state, metrics of each step (steps_per_call,)); jitted.
+    train_chunk: Callable[..., tuple[ClosenessTrainState, dict[str, jax.Array]]]
+    #: (state, pool, nav_box) -> (state, metrics (n,)) for n steps, jitted per n.
+    steps: Callable[[int], Callable[..., tuple[ClosenessTrainState, dict[str, jax.Array]]]]
+    nav_box: jax.Array
+
+    def train(
+        self,
+        rng: jax.Array,
+        num_steps: int | None = None,
+        callback: Callable[[dict[str, float]], None] | None = None,
+        state: ClosenessTrainState | None = None,
+    ) -> tuple[ClosenessTrainState, list[dict[str, float]]]:
+        """Host loop of chunks up to `num_steps` (default the config's); one history row per chunk.
+
+        Rows: ``step``, mean ``loss`` and ``mae`` of the chunk, ``steps_per_second`` and
+        ``frames_per_second`` (wall clock; the first chunk's include compilation).
+        """
+        state = self.init(rng) if state is None else state
+        total = self.config.num_steps if num_steps is None else int(num_steps)
+        done, history = 0, []
+        while done < total:
+            n = min(self.config.steps_per_call, total - done)
+            t0 = time.perf_counter()
+            state, m = self.steps(n)(state, self.pool, self.nav_box)
+            m = jax.device_get(m)
+            dt = time.perf_counter() - t0
+            done += n
+            row = {
+                "step": int(state.step),
+                "loss": float(np.mean(m["loss"])),
+                "mae": float(np.mean(m["mae"])),
+                "first_loss": float(m["loss"][0]),
+                "steps_per_second": n / dt,
+                "frames_per_second": n * self.config.batch_size / dt,
+            }
+            history.append(row)
+            if callback is not None:
+                callback(row)
+        return state, history
+
+
+def make_closeness_train(config: ClosenessTrainConfig, pool: EpisodePool) -> ClosenessTrainer:
+    """The trainer of `config` on the episodes of `pool` (host: builds the jitted functions)."""
+    cam, samp, net = config.camera, config.sampling, config.network
+    tx = make_optimizer(config)
+    nav_box = navigable_boxes(pool)
+
+    def init(rng: jax.Array) -> ClosenessTrainState:
+        k_init, k_run = jax.random.split(rng)
+        params = init_closeness(net, k_init)
+        return ClosenessTrainState(params, tx.init(params), k_run, jnp.zeros((), jnp.int32))
+
+    def loss_fn(params: Any, batch: ClosenessBatch) -> tuple[jax.Array, jax.Array]:
+        logits = closeness_logits(params, batch.rgb, batch.depth, net)
+        mae = jnp.mean(jnp.abs(jax.nn.sigmoid(logits) - batch.labels))
+        return closeness_loss(logits, batch.labels, config.loss), mae
+
+    grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
+
+    def one_step(pool: EpisodePool, nav_box: jax.Array):
+        def step(state: ClosenessTrainState, _) -> tuple[ClosenessTrainState, dict[str, jax.Array]]:
+            rng, key = jax.random.split(state.rng)
+            batch = sample_frames(
+                pool, key, config.batch_size, cam, samp, nav_box, net.label_range, config.render_layers
+            )
+            (loss, mae), grads = grad_fn(state.params, batch)
+            updates, opt_state = tx.update(grads, state.opt_state, state.params)
+            params = optax.apply_updates(state.params, updates)
+            metrics = {
+                "loss": loss,
+                "mae": mae,
+                "grad_norm": optax.tree.norm(grads),
+                "label_mean": jnp.mean(batch.labels),
+                "seen_fraction": jnp.mean(jnp.any(batch.seen, axis=-1)),
+            }
+            return ClosenessTrainState(params, opt_state, rng, state.step + 1), metrics
+
+        return step
+
+    cache: dict[int, Callable] = {}
+
+    def steps(n: int):
+        if n not in cache:
+
+            def run(state: ClosenessTrainState, pool: EpisodePool, nav_box: jax.Array):
+                return jax.lax.scan(one_step(pool, nav_box), state, None, length=n)
+
+            cache[n] = jax.jit(run)
+        return cache[n]
+
+    return ClosenessTrainer(
+        config=config,
+        pool=pool,
+        init=jax.jit(init),
+        train_chunk=steps(config.steps_per_call),
+        steps=steps,
+        nav_box=nav_box,
+    )
+
+
+# -- evaluation ----------------------------------------------------------------------------------
+
+
+def _ratio(num: float, den: float) -> float | None:
+    return float(num / den) if den > 0 else None
+
+
+def _f1(p: float | None, r: float | None) -> float | None:
+    if p is None or r is None:
+        return None
+    return 0.0 if p + r == 0 else 2 * p * r / (p + r)
+
+
+def _summary(s: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Metrics of summed counts (scalars or per-output arrays already reduced)."""
+    p = _ratio(s["tp"], s["tp"] + s["fp"])
+    r = _ratio(s["tp"], s["tp"] + s["fn"])
+    return {
+        "mae": _ratio(s["abs_err"], s["n"]),
+        "mae_seen": _ratio(s["abs_err_seen"], s["n_seen"]),
+        "precision": p,
+        "recall": r,
+        "f1": _f1(p, r),
+        "positives": int(s["tp"] + s["fn"]),
+        "predicted_positives": int(s["tp"] + s["fp"]),
+        "seen": int(s["n_seen"]),
+        "frames": int(s["n"]),
+    }
+
+
+@functools.partial(jax.jit, static_argnames=("batch_size", "camera", "sampling", "network", "layers"))
+def _eval_sums(
+    params: Any,
+    pool: EpisodePool,
+    nav_box: jax.Array,
+    key: jax.Array,
+    batch_size: int,
+    camera: CameraConfig,
+    sampling: SamplingConfig,
+    network: ClosenessConfig,
+    layers: int,
+) -> dict[str, jax.Array]:
+    """Per-output sums float32 (10,) of one evaluation batch (errors, counts, decision outcomes)."""
+    batch = sample_frames(pool, key, batch_size, camera, sampling, nav_box, network.label_range, layers)
+    pred = jax.nn.sigmoid(closeness_logits(params, batch.rgb, batch.depth, network))
+    err = jnp.abs(pred - batch.labels)
+    yes, truth = pred >= network.threshold, batch.labels >= network.threshold
+    return {
+        "abs_err": jnp.sum(err, axis=0),
+        "n": jnp.full(NUM_OUTPUTS, batch_size, jnp.float32),
+        "abs_err_seen": jnp.sum(jnp.where(batch.seen, err, 0.0), axis=0),
+        "n_seen": jnp.sum(batch.seen, axis=0).astype(jnp.float32),
+        "tp": jnp.sum(yes & truth, axis=0).astype(jnp.float32),
+        "fp": jnp.sum(yes & ~truth, axis=0).astype(jnp.float32),
+        "fn": jnp.sum(~yes & truth, axis=0).astype(jnp.float32),
+    }
+
+
+def evaluate_closeness(
+    params: Any,
+    config: ClosenessTrainConfig,
+    pool: EpisodePool,
+    key: jax.Array,
+    num_frames: int | None = None,
+) -> dict[str, Any]:
+    """Metrics of F_O on frames of `pool` drawn with `key` (host loop over jitted batches).
+
+    Batch i is ``sample_frames(pool, fold_in(key, i), eval_batch, ...)`` with `config.eval_sampling`;
+    ``num_frames`` (default ``config.eval_frames``) is rounded up to whole batches. Returns ``mae`` (all
+    outputs), ``mae_seen`` (outputs whose object the frame shows), ``precision``, ``recall`` and ``f1`` of
+    "score >= threshold" against "label >= threshold" (micro over outputs; None where undefined), the
+    counts behind them, and the same under ``per_type[name]`` for each output of `OUTPUT_NAMES`.
+    """
+    nav_box = navigable_boxes(pool)
+    n = int(config.eval_frames if num_frames is None else num_frames)
+    b = min(config.eval_batch, n)
+    num_batches = -(-n // b)
+    static = dict(
+        batch_size=b,
+        camera=config.camera,
+        sampling=config.eval_sampling,
+        network=config.network,
+        layers=config.render_layers,
+    )
+    total = {k: np.zeros(NUM_OUTPUTS, np.float64) for k in _SUM_KEYS}
+    for i in range(num_batches):
+        out = jax.device_get(_eval_sums(params, pool, nav_box, jax.random.fold_in(key, i), **static))
+        for k, v in out.items():
+            total[k] += np.asarray(v, np.float64)
+    result = _summary({k: v.sum() for k, v in total.items()})
+    result["frames"] = num_batches * b
+    result["threshold"] = config.network.threshold
+    result["per_type"] = {
+        name: _summary({k: v[j] for k, v in total.items()}) for j, name in enumerate(OUTPUT_NAMES)
+    }
+    return result
+
+
+_SUM_KEYS = ("abs_err", "n", "abs_err_seen", "n_seen", "tp", "fp", "fn")
+
+
+def constant_baseline_loss(batch: ClosenessBatch, kind: str = "bce") -> float:
+    """The loss of the best image-blind predictor on `batch`: each output's mean label (host)."""
+    labels = jnp.asarray(batch.labels)
+    p = jnp.clip(jnp.mean(labels, axis=0, keepdims=True), 1e-6, 1 - 1e-6)
+    logits = jnp.broadcast_to(jnp.log(p) - jnp.log1p(-p), labels.shape)
+    return float(closeness_loss(logits, labels, kind))
+
+
+# -- entry point (host) ---------------------------------------------------------------------------
+
+
+def build_pools(config: ClosenessTrainConfig) -> tuple[EpisodePool, EpisodePool]:
+    """The training and validation pools of `config` (host; samples episodes and geodesic fields)."""
+    from longhot_mjx.env.pool import build_pool
+    from longhot_mjx.scenes.episodes import sample_episodes
+
+    def pool(split: str, n: int) -> EpisodePool:
+        eps = sample_episodes(split, config.level, n, config.num_objects, config.episode_seed, config.workers)
+        return build_pool(eps, workers=config.workers)
+
+    return pool(config.split, config.num_episodes), pool(config.val_split, config.val_episodes)
+
+
+def _write_json(data: Any, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(json.dumps(data, indent=2) + "\n")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def run(config: ClosenessTrainConfig, out: str | os.PathLike, command: Sequence[str] = ()) -> dict[str, Any]:
+    """Train F_O, evaluate it on the val pool, write ``out/checkpoint`` and ``out/metrics.json`` (host)."""
+    from longhot_mjx import provenance
+
+    out = Path(out)
+    t_start = time.perf_counter()
+    print(f"device: {provenance.device()}", flush=True)
+    train_pool, val_pool = build_pools(config)
+    print(
+        f"pools: {train_pool.size} {config.split} / {val_pool.size} {config.val_split} episodes "
+        f"({time.perf_counter() - t_start:.1f} s)",
+        flush=True,
+    )
+    trainer = make_closeness_train(config, train_pool)
+    root = jax.random.PRNGKey(config.seed)
+    k_train, k_eval = jax.random.split(root)
+
+    def progress(row: dict[str, float]) -> None:
+        print(
+            f"step {row['step']}/{config.num_steps} | loss {row['loss']:.4f} | mae {row['mae']:.4f} | "
+            f"{row['steps_per_second']:.1f} steps/s | {row['frames_per_second']:.0f} frames/s",
+            flush=True,
+        )
+
+    t0 = time.perf_counter()
+    state, history = trainer.train(k_train, callback=progress)
+    train_seconds = time.perf_counter() - t0
+    save_closeness(out / "checkpoint", state.params, config.network, int(state.step), config)
+    t1 = time.perf_counter()
+    evaluation = evaluate_closeness(state.params, config, val_pool, k_eval)
+    eval_seconds = time.perf_counter() - t1
+    metrics = {
+        "model": "closeness",
+        "evaluation": {"split": config.val_split, "episodes": val_pool.size, **evaluation},
+        "training": {
+            "steps": int(state.step),
+            "frames": int(state.step) * config.batch_size,
+            "initial_loss": history[0]["first_loss"] if history else None,
+            "final_loss": history[-1]["loss"] if history else None,
+            "seconds": train_seconds,
+            "steady_frames_per_second": history[-1]["frames_per_second"] if history else None,
+        },
+        "eval_seconds": eval_seconds,
+        "checkpoint": "checkpoint",
+        "config": to_dict(config),
+        "provenance": {
+            "commit": provenance.commit(),
+            "device": provenance.device(),
+            "command": list(command),
+            "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        },
+    }
+    _write_json(metrics, out / "metrics.json")
+    ev = evaluation
+    print(
+        f"eval on {ev['frames']} {config.val_split} frames: mae {ev['mae']:.4f} | mae_seen "
+        f"{_fmt(ev['mae_seen'])} | precision {_fmt(ev['precision'])} | recall {_fmt(ev['recall'])} | "
+        f"f1 {_fmt(ev['f1'])} (score >= {config.network.threshold})",
+        flush=True,
+    )
+    return metrics
+
+
+def _fmt(x: float | None) -> str:
+    return "n/a" if x is None else f"{x:.3f}"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m longhot_mjx.training.supervised",
+        description="Train HTP's object-closeness predictor F_O; write DIR/checkpoint and DIR/metrics.json.",
+    )
+    p.add_argument("--config", default=None, help="YAML config (e.g. configs/train/closeness.yaml)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("overrides", nargs="*", help="dotted overrides, e.g. num_steps=1000 network.resolution=64")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command-line entry point; user errors print one line and return 2."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    try:
+        config = load_closeness_train_config(args.config, args.overrides)
+        run(config, args.out, ["python", "-m", "longhot_mjx.training.supervised", *argv])
+    except LongHotError as err:
+        print(f"supervised: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
