@@ -678,9 +678,11 @@ def run(config: ClosenessTrainConfig, out: str | os.PathLike, command: Sequence[
     k_train, k_eval = jax.random.split(root)
 
     def progress(row: dict[str, float]) -> None:
+        first = row["step"] <= config.steps_per_call
         print(
             f"step {row['step']}/{config.num_steps} | loss {row['loss']:.4f} | mae {row['mae']:.4f} | "
-            f"{row['steps_per_second']:.1f} steps/s | {row['frames_per_second']:.0f} frames/s",
+            f"{row['steps_per_second']:.1f} steps/s | {row['frames_per_second']:.0f} frames/s"
+            + (" (with compilation)" if first else ""),
             flush=True,
         )
 
@@ -693,14 +695,20 @@ def run(config: ClosenessTrainConfig, out: str | os.PathLike, command: Sequence[
     eval_seconds = time.perf_counter() - t1
     metrics = {
         "model": "closeness",
-        "evaluation": {"split": config.val_split, "episodes": val_pool.size, **evaluation},
+        "evaluation": {
+            "split": config.val_split,
+            "episodes": val_pool.size,
+            "sampling": to_dict(config.eval_sampling),
+            **evaluation,
+        },
         "training": {
             "steps": int(state.step),
             "frames": int(state.step) * config.batch_size,
             "initial_loss": history[0]["first_loss"] if history else None,
             "final_loss": history[-1]["loss"] if history else None,
             "seconds": train_seconds,
-            "steady_frames_per_second": history[-1]["frames_per_second"] if history else None,
+            # The first chunk's rate includes compilation; the last one's is the steady rate.
+            "last_chunk_frames_per_second": history[-1]["frames_per_second"] if history else None,
         },
         "eval_seconds": eval_seconds,
         "checkpoint": "checkpoint",
