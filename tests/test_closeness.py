@@ -310,3 +310,8 @@ def test_yaml_config_loads_with_overrides():
         load_closeness_train_config(CONFIG, ["batch_sise=3"])
     with pytest.raises(ConfigError, match="near_fraction"):
         load_closeness_train_config(None, ["sampling.near_fraction=1.5"])
+
+
+def test_frame_rejects_a_wrong_hidden_mask(pool):
+    with pytest.raises(ValueError, match=r"hidden must have shape \(4,\)"):
+        frame_at(pool, 0, jnp.zeros(3), jnp.zeros(3, bool), CAM)

@@ -33,8 +33,8 @@ val_episodes: 300
 episode_seed: 0
 workers: 8
 seed: 0
-# A GPU run: 512 frames per step, 30,000 steps (15.4M frames), 500 steps per jitted call. On a CPU use
-# steps_per_call=1: XLA:CPU runs convolution gradients inside a loop several times slower.
+# A GPU run (not yet timed on one): 512 frames per step, 30,000 steps (15.4M frames), 500 steps per jitted
+# call. On a CPU use steps_per_call=1: XLA:CPU runs convolution gradients inside a loop ~3x slower.
 batch_size: 512
 num_steps: 30000
 steps_per_call: 500

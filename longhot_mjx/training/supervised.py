@@ -28,7 +28,8 @@ saturates (the ~90% of outputs whose label is 0 push the logits far negative, wh
 ~p(1-p) small and a later visible object would be learnt slowly); ``loss: mse`` is available.
 
 Training (`make_closeness_train`): Adam (gradient-norm clipping, optional cosine decay); a chunk of
-`steps_per_call` steps, each sampling a fresh batch, runs as one jitted `lax.scan`. Evaluation
+`steps_per_call` steps, each sampling a fresh batch, runs as one jitted `lax.scan` (on a CPU use 1:
+XLA:CPU runs convolution gradients inside a loop ~3x slower, measured on the tiny flat). Evaluation
 (`evaluate_closeness`): a fixed set of frames from held-out episodes (the val split), MAE (over all
 outputs and over the seen ones) and precision / recall / F1 of the decision "score >= F_O^th" against
 "label >= 0.7", overall and per object type.
@@ -52,7 +53,7 @@ import os
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
@@ -178,7 +179,9 @@ class ClosenessTrainConfig:
         return dataclasses.replace(self.sampling, near_fraction=self.eval_near_fraction)
 
 
-def load_closeness_train_config(path: str | os.PathLike | None = None, overrides=()) -> ClosenessTrainConfig:
+def load_closeness_train_config(
+    path: str | os.PathLike | None = None, overrides: Iterable[str] = ()
+) -> ClosenessTrainConfig:
     """A `ClosenessTrainConfig` from YAML (e.g. ``configs/train/closeness.yaml``) and dotted overrides."""
     return load_config(ClosenessTrainConfig, path, overrides)
 
@@ -328,9 +331,11 @@ def frame_at(
 
     `hidden` bool (K + 1,): targets, then the container, that are out of the scene. The goal is always in.
     """
+    k = pool.num_objects
+    if jnp.shape(hidden) != (k + 1,):
+        raise ValueError(f"hidden must have shape ({k + 1},) (targets, container), got {jnp.shape(hidden)}")
     ep = jnp.asarray(ep, jnp.int32)
     pose = jnp.asarray(pose, jnp.float32)
-    k = pool.num_objects
     world = initial_world(ep, pose, pool.targets[ep], pool.container[ep])
     world = world.replace(
         target_status=jnp.where(hidden[:k], DELIVERED, IN_SCENE).astype(jnp.int32),
