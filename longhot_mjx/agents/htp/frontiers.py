@@ -1,0 +1,376 @@
+"""HTP's frontiers and the pieces of weighted frontier exploration (host-only, NumPy; paper §3.2.2).
+
+Frontiers (`detect_frontiers`, after Yamauchi's frontier exploration) are found on a `mapping.MapWindow`,
+positions in the odometry (map) frame:
+
+* a *frontier cell* is a FREE cell with an UNKNOWN 4-neighbour; frontier cells form frontiers as
+  8-connected clusters, and clusters shorter than ``min_size`` metres (fewer than
+  ``ceil(min_size / cell_size)`` cells) are dropped;
+* a frontier's *representative point* is a reachable cell: the frontier's own reachable cell nearest its
+  centroid, or when none of its cells is reachable (frontier cells often lie in the inflated band along
+  a wall) the reachable cell nearest its central cell, if within ``max_snap``; otherwise the frontier is
+  unreachable (its point is then its central cell). Reachable: traversable (known free, not inflated) and,
+  given the agent's position, 8-connected to the agent's cell (or the nearest traversable cell to it).
+
+Parent node-directions (`FrontierTracker`): a frontier none of whose cells was a frontier cell at the
+previous update is *new* and gets the agent's current node ``i`` and the direction bin of the bearing
+from the agent to its centroid, clamped to ``theta - 1 .. theta + 1`` around the agent's heading bin
+``theta`` (the paper's rule for a 90-degree view: new frontiers appear in view). A frontier that shares
+cells with frontiers of the previous update keeps their parent (the most common one among the shared
+cells). Parents are flat node-direction indices ``i * D + k`` (`graph.TopologicalGraph.node_direction`).
+
+Representative frontier of a node-direction (`node_direction_representatives`): among the reachable
+frontiers with that parent, the one whose point is nearest the mean of their points (the paper's
+``S^(i, theta) = argmin_k ||s_k - X_c||``).
+
+Scores: a `FrontierScorer` maps a `FrontierSet` and the agent's position to one score per frontier
+(higher is better, ``-inf`` never chosen); `select_frontier` takes the best. `NearestFrontier` scores by
+minus the geodesic distance from the agent over traversable cells (fast marching, as the scene's geodesic
+fields), i.e. the classic nearest frontier by path length on the explored map. `NodeDirectionScorer`
+gives each node-direction's representative frontier the score of its node-direction (the CNN exploration
+scores written into the graph, or a GCN's Q-values): HTP's weighted frontier exploration.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from typing import Protocol
+
+import numpy as np
+import scipy.ndimage as ndi
+
+from longhot_mjx.agents.htp.graph import TopologicalGraph, heading_to_direction
+from longhot_mjx.agents.htp.mapping import FREE, UNKNOWN, MapWindow
+from longhot_mjx.scenes.occupancy import UNREACHABLE, OccupancyGrid
+
+_EIGHT = np.ones((3, 3), bool)
+#: Global cells (iy, ix) are keyed as iy * _KEY + ix.
+_KEY = 1 << 32
+
+
+@dataclasses.dataclass(frozen=True)
+class FrontierConfig:
+    """Attributes: min_size (m of frontier, see module docstring), max_snap (m)."""
+
+    min_size: float = 0.5
+    max_snap: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.min_size < 0 or self.max_snap < 0:
+            raise ValueError("min_size and max_snap must be >= 0")
+
+
+@dataclasses.dataclass(frozen=True)
+class FrontierSet:
+    """The frontiers of one window (F of them, M frontier cells in all).
+
+    Attributes:
+      cells: int64 ``(M, 2)`` local ``(iy, ix)`` of every kept frontier cell.
+      owner: int64 ``(M,)`` the frontier each cell belongs to.
+      sizes: int64 ``(F,)`` cells per frontier.
+      centroids: float64 ``(F, 2)`` map-frame mean of each frontier's cell centres.
+      points: float64 ``(F, 2)`` map-frame representative points (reachable cell centres).
+      point_cells: int64 ``(F, 2)`` local cells of `points`.
+      reachable: bool ``(F,)`` the point is a reachable cell.
+      parents: int64 ``(F,)`` flat parent node-directions, -1 until a `FrontierTracker` assigns them.
+      window: the `MapWindow` they were found on.
+    """
+
+    cells: np.ndarray
+    owner: np.ndarray
+    sizes: np.ndarray
+    centroids: np.ndarray
+    points: np.ndarray
+    point_cells: np.ndarray
+    reachable: np.ndarray
+    parents: np.ndarray
+    window: MapWindow
+
+    def __len__(self) -> int:
+        return len(self.sizes)
+
+    def members(self, k: int) -> np.ndarray:
+        """int64 ``(sizes[k], 2)`` local cells of frontier `k`."""
+        return self.cells[self.owner == k]
+
+
+def frontier_cells(state: np.ndarray) -> np.ndarray:
+    """bool ``(h, w)``: FREE cells with an UNKNOWN 4-neighbour (cells beyond the array are not unknown)."""
+    unknown = np.pad(np.asarray(state) == UNKNOWN, 1, constant_values=False)
+    near = unknown[:-2, 1:-1] | unknown[2:, 1:-1] | unknown[1:-1, :-2] | unknown[1:-1, 2:]
+    return (np.asarray(state) == FREE) & near
+
+
+def reachable_mask(window: MapWindow, agent_xy: np.ndarray | None = None) -> np.ndarray:
+    """bool ``(h, w)``: traversable cells, 8-connected to the agent's cell if `agent_xy` is given.
+
+    The agent's cell is replaced by the nearest traversable cell when it is not traversable itself.
+    """
+    trav = window.traversable
+    if agent_xy is None or not trav.any():
+        return trav
+    start = _start_cell(window, trav, np.asarray(agent_xy, np.float64))
+    labels, _ = ndi.label(trav, structure=_EIGHT)
+    return labels == labels[start[0], start[1]]
+
+
+def _start_cell(window: MapWindow, trav: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    cell = window.to_cell(xy)
+    if window.contains(cell) and trav[cell[0], cell[1]]:
+        return cell
+    cand = np.argwhere(trav)
+    return cand[int(np.argmin(np.hypot(*(window.to_world(cand) - xy).T)))]
+
+
+def detect_frontiers(
+    window: MapWindow, agent_xy: np.ndarray | None = None, config: FrontierConfig | None = None
+) -> FrontierSet:
+    """The frontiers of `window` (see the module docstring); reachability from `agent_xy` if given."""
+    config = config or FrontierConfig()
+    cs = window.cell_size
+    labels, n = ndi.label(frontier_cells(window.state), structure=_EIGHT)
+    cells = np.argwhere(labels > 0)
+    owner = labels[cells[:, 0], cells[:, 1]] - 1
+    sizes = np.bincount(owner, minlength=n)
+    keep = sizes >= max(1, math.ceil(config.min_size / cs - 1e-9))
+    remap = np.cumsum(keep) - 1
+    sel = keep[owner]
+    cells, owner, sizes = cells[sel], remap[owner[sel]], sizes[keep]
+    f = len(sizes)
+    order = np.argsort(owner, kind="stable")
+    cells, owner = cells[order], owner[order]
+
+    centres = window.to_world(cells)
+    centroids = np.zeros((f, 2))
+    if f:
+        centroids = (
+            np.stack([np.bincount(owner, centres[:, j], minlength=f) for j in (0, 1)], -1) / sizes[:, None]
+        )
+    reach = reachable_mask(window, agent_xy)
+    points = np.zeros((f, 2))
+    point_cells = np.zeros((f, 2), np.int64)
+    reachable = np.zeros(f, bool)
+    nearest_idx = None
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    for k in range(f):
+        mem, pos = cells[starts[k] : starts[k + 1]], centres[starts[k] : starts[k + 1]]
+        d = np.hypot(*(pos - centroids[k]).T)
+        ok = reach[mem[:, 0], mem[:, 1]]
+        if ok.any():
+            i = int(np.argmin(np.where(ok, d, np.inf)))
+            point_cells[k], reachable[k] = mem[i], True
+            continue
+        central = mem[int(np.argmin(d))]
+        point_cells[k] = central
+        if reach.any():
+            if nearest_idx is None:
+                nearest_idx = ndi.distance_transform_edt(~reach, return_distances=False, return_indices=True)
+            snap = nearest_idx[:, central[0], central[1]]
+            if np.hypot(*(snap - central)) * cs <= config.max_snap + 1e-9:
+                point_cells[k], reachable[k] = snap, True
+    if f:
+        points = window.to_world(point_cells)
+    return FrontierSet(
+        cells=cells.astype(np.int64),
+        owner=owner.astype(np.int64),
+        sizes=sizes.astype(np.int64),
+        centroids=centroids,
+        points=points,
+        point_cells=point_cells,
+        reachable=reachable,
+        parents=np.full(f, -1, np.int64),
+        window=window,
+    )
+
+
+class FrontierTracker:
+    """Gives frontiers their parent node-directions and keeps them across updates (see module docstring).
+
+    Args:
+      num_directions: D, as the graph's.
+      clamp_to_view: clamp a new frontier's direction to within one bin of the agent's heading bin.
+    """
+
+    def __init__(self, num_directions: int = 12, clamp_to_view: bool = True):
+        self.num_directions = int(num_directions)
+        self.clamp_to_view = bool(clamp_to_view)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every frontier (a new episode)."""
+        self._keys = np.zeros(0, np.int64)
+        self._parents = np.zeros(0, np.int64)
+
+    def update(
+        self, frontiers: FrontierSet, node: int, agent_xy: np.ndarray, agent_yaw: float
+    ) -> FrontierSet:
+        """`frontiers` with ``parents`` filled.
+
+        Args:
+          frontiers: this step's `detect_frontiers` result.
+          node: the agent's current graph node; agent_xy: its map-frame ``(2,)`` position;
+          agent_yaw: its heading (rad).
+        """
+        d = self.num_directions
+        keys = _keys(frontiers.window.to_global(frontiers.cells))
+        parents = np.full(len(frontiers), -1, np.int64)
+        theta = heading_to_direction(float(agent_yaw), d)
+        xy = np.asarray(agent_xy, np.float64)
+        pos = np.searchsorted(self._keys, keys)
+        pos = np.minimum(pos, max(len(self._keys) - 1, 0))
+        matched = (self._keys[pos] == keys) if len(self._keys) else np.zeros(len(keys), bool)
+        for k in range(len(frontiers)):
+            mine = frontiers.owner == k
+            old = self._parents[pos[mine & matched]] if len(self._keys) else np.zeros(0, np.int64)
+            if len(old):
+                values, counts = np.unique(old, return_counts=True)
+                parents[k] = values[int(np.argmax(counts))]
+                continue
+            bearing = math.atan2(frontiers.centroids[k, 1] - xy[1], frontiers.centroids[k, 0] - xy[0])
+            direction = heading_to_direction(bearing, d)
+            if self.clamp_to_view:
+                offset = (direction - theta + d // 2) % d - d // 2
+                direction = (theta + int(np.clip(offset, -1, 1))) % d
+            parents[k] = int(node) * d + direction
+        order = np.argsort(keys)
+        self._keys = keys[order]
+        self._parents = parents[frontiers.owner][order]
+        return dataclasses.replace(frontiers, parents=parents)
+
+
+def _keys(global_cells: np.ndarray) -> np.ndarray:
+    return global_cells[:, 0].astype(np.int64) * _KEY + global_cells[:, 1].astype(np.int64)
+
+
+def node_direction_representatives(frontiers: FrontierSet) -> dict[int, int]:
+    """Flat node-direction -> index of its representative frontier, over reachable frontiers with a parent."""
+    out: dict[int, int] = {}
+    ok = frontiers.reachable & (frontiers.parents >= 0)
+    for parent in np.unique(frontiers.parents[ok]):
+        idx = np.nonzero(ok & (frontiers.parents == parent))[0]
+        centre = frontiers.points[idx].mean(axis=0)
+        out[int(parent)] = int(idx[int(np.argmin(np.hypot(*(frontiers.points[idx] - centre).T)))])
+    return out
+
+
+def frontier_mask(frontiers: FrontierSet, num_nodes: int, num_directions: int = 12) -> np.ndarray:
+    """bool ``(num_nodes, D)``: node-directions with a representative frontier (the GCN's mask M)."""
+    mask = np.zeros(num_nodes * num_directions, bool)
+    idx = np.fromiter(node_direction_representatives(frontiers), np.int64)
+    mask[idx[idx < len(mask)]] = True
+    return mask.reshape(num_nodes, num_directions)
+
+
+def geodesic_distances(window: MapWindow, source_xy: np.ndarray) -> np.ndarray:
+    """float32 ``(h, w)`` metres from map-frame `source_xy` over traversable cells (inf: unreachable).
+
+    Fast marching on the traversable cells (`scenes.occupancy.OccupancyGrid.geodesic_field`) from the
+    source's cell, or from the nearest traversable cell when the source's is not traversable (the
+    distance then starts there).
+    """
+    trav = window.traversable
+    out = np.full(window.shape, np.inf, np.float32)
+    if not trav.any():
+        return out
+    xy = np.asarray(source_xy, np.float64)
+    start = _start_cell(window, trav, xy)
+    if not (window.contains(window.to_cell(xy)) and trav[tuple(window.to_cell(xy))]):
+        xy = window.to_world(start)
+    labels = ndi.label(trav)[0].astype(np.int32)
+    if (labels == labels[start[0], start[1]]).sum() < 2:
+        out[start[0], start[1]] = 0.0
+        return out
+    grid = OccupancyGrid(
+        navigable=trav,
+        origin=np.asarray(window.corner, np.float64),
+        cell_size=window.cell_size,
+        clearance=np.zeros(window.shape, np.float32),
+        labels=labels,
+    )
+    try:
+        field = grid.geodesic_field(xy)
+    except ValueError:  # a component too small for the marching front: straight lines are exact there
+        comp = np.argwhere(labels == labels[start[0], start[1]])
+        out[comp[:, 0], comp[:, 1]] = np.hypot(*(window.to_world(comp) - xy).T)
+        return out
+    field[field == UNREACHABLE] = np.inf
+    return field
+
+
+class FrontierScorer(Protocol):
+    """Scores frontiers: float64 ``(F,)`` per frontier, higher is better, ``-inf`` never chosen."""
+
+    def __call__(self, frontiers: FrontierSet, agent_xy: np.ndarray) -> np.ndarray: ...
+
+
+class NearestFrontier:
+    """HTP-NearestFrontier: minus the geodesic distance (m) from the agent to each frontier's point."""
+
+    def __call__(self, frontiers: FrontierSet, agent_xy: np.ndarray) -> np.ndarray:
+        if len(frontiers) == 0:
+            return np.zeros(0)
+        dist = geodesic_distances(frontiers.window, agent_xy)
+        d = dist[frontiers.point_cells[:, 0], frontiers.point_cells[:, 1]].astype(np.float64)
+        return np.where(frontiers.reachable & np.isfinite(d), -d, -np.inf)
+
+
+class NodeDirectionScorer:
+    """Weighted frontier exploration: each node-direction's representative frontier gets its score.
+
+    Args:
+      scores: float ``(N, D)`` node-direction scores, or a callable returning them at scoring time (so
+        they follow a graph as it grows). Node-directions beyond the table, or NaN, score `default`.
+      default: score of a node-direction that has none yet.
+    Other frontiers (not their node-direction's representative, unreachable, or without a parent) get
+    ``-inf``.
+    """
+
+    def __init__(self, scores: np.ndarray | Callable[[], np.ndarray], default: float = 0.0):
+        self._scores = scores
+        self.default = float(default)
+
+    @classmethod
+    def from_graph(cls, graph: TopologicalGraph, slot: str, default: float = 0.0) -> NodeDirectionScorer:
+        """Scores read from component 0 of a graph slot (unfilled node-directions score `default`)."""
+
+        def table() -> np.ndarray:
+            values = graph.slot(slot)[..., 0].astype(np.float64)
+            return np.where(graph.filled(slot), values, np.nan)
+
+        return cls(table, default)
+
+    def __call__(self, frontiers: FrontierSet, agent_xy: np.ndarray) -> np.ndarray:
+        table = self._scores() if callable(self._scores) else self._scores
+        flat = np.asarray(table, np.float64).reshape(-1)
+        out = np.full(len(frontiers), -np.inf)
+        for parent, k in node_direction_representatives(frontiers).items():
+            value = flat[parent] if parent < len(flat) else np.nan
+            out[k] = self.default if np.isnan(value) else value
+        return out
+
+
+def select_frontier(scores: np.ndarray) -> int | None:
+    """Index of the best score (the lowest index on a tie), or None when every score is ``-inf``."""
+    scores = np.asarray(scores, np.float64)
+    if scores.size == 0 or not np.isfinite(scores).any():
+        return None
+    return int(np.argmax(np.where(np.isfinite(scores), scores, -np.inf)))
+
+
+__all__ = [
+    "FrontierConfig",
+    "FrontierScorer",
+    "FrontierSet",
+    "FrontierTracker",
+    "NearestFrontier",
+    "NodeDirectionScorer",
+    "detect_frontiers",
+    "frontier_cells",
+    "frontier_mask",
+    "geodesic_distances",
+    "node_direction_representatives",
+    "reachable_mask",
+    "select_frontier",
+]
