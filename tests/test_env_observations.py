@@ -89,3 +89,22 @@ def test_bad_batches_and_pools_are_rejected():
         )
     with pytest.raises(LongHotError, match="num_objects"):
         TransportEnv(env.pool, EnvConfig(num_objects=2, render=False))
+
+
+def test_oracle_map_does_not_depend_on_the_pools_other_episodes():
+    # The tiny flat (8 m x 6 m) alone, and pooled with a standard apartment whose larger grid pads the
+    # tiny one: beyond the tiny flat's own grid the map must read "outside" in both.
+    from longhot_mjx.scenes.episodes import sample_episodes
+
+    big = sample_episodes("test", "default", 1, 3, 0)[0]
+    cfg = EnvConfig(num_objects=3, oracle_map="occ", map_size=S, map_extent=EXTENT)
+    ep = tiny_episode(start_position=[7.2, 3.0], start_yaw=0.0)
+    alone = TransportEnv(build_pool([ep]), cfg)
+    pooled = TransportEnv(build_pool([ep, big]), cfg)
+    h, w = pooled.pool.navigable.shape[-2:]
+    assert h > 60 and w > 80, (h, w)
+    a = np.asarray(jax.jit(alone.reset_to)(0).obs["map"][..., 0])
+    b = np.asarray(jax.jit(pooled.reset_to)(0).obs["map"][..., 0])
+    np.testing.assert_array_equal(a, b)
+    # Facing +x from (7.2, 3): beyond x = 8 (0.8 m ahead) lies the pool's padding, outside the flat's grid.
+    assert (a[: S // 2 - 2] == MAP_OUTSIDE).all() and (a == MAP_FREE).any()

@@ -48,6 +48,7 @@ def oracle_map(
     world: WorldState,
     navigable: jnp.ndarray,
     origin: jnp.ndarray,
+    grid_shape: jnp.ndarray,
     cell_size: float,
     goal: jnp.ndarray,
     size: int,
@@ -56,12 +57,19 @@ def oracle_map(
 ) -> jnp.ndarray:
     """int32 (size, size, 1 or 2) agent-centred map: occupancy classes (+ object classes).
 
-    `navigable` is the pool's (P, H, W) array (indexed by the world's episode).
+    `navigable` is the pool's (P, H, W) array (indexed by the world's episode), `grid_shape` int (2,) the
+    (rows, columns) of the episode's own grid: cells beyond it (the pool's padding, or beyond the pool's
+    grids) are outside, so the map does not depend on which other episodes share the pool.
     """
     pts = map_points(world.pose, size, extent)
     h, w = navigable.shape[-2:]
     raw = jnp.floor((pts - origin) / cell_size)
-    inside = (raw[..., 0] >= 0) & (raw[..., 0] < w) & (raw[..., 1] >= 0) & (raw[..., 1] < h)
+    inside = (
+        (raw[..., 0] >= 0)
+        & (raw[..., 0] < grid_shape[1])
+        & (raw[..., 1] >= 0)
+        & (raw[..., 1] < grid_shape[0])
+    )
     c = cell_of(pts, origin, cell_size, (h, w))
     free = navigable[world.episode, c[..., 0], c[..., 1]]
     occ = jnp.where(inside, jnp.where(free, MAP_FREE, MAP_OBSTACLE), MAP_OUTSIDE).astype(jnp.int32)

@@ -75,6 +75,7 @@ class EpisodePool:
     navigable: jnp.ndarray
     occupied: jnp.ndarray
     grid_origin: jnp.ndarray
+    grid_shape: jnp.ndarray
     cell_size: float = struct.field(pytree_node=False, default=0.1)
     slots: SlotCounts = struct.field(pytree_node=False, default=SlotCounts(0, 0))
     episode_ids: tuple[str, ...] = struct.field(pytree_node=False, default=())
@@ -149,6 +150,7 @@ def _episode_arrays(ep: Any, slots: SlotCounts, cell_size: float) -> dict[str, n
         "navigable": grid.navigable,
         "occupied": occupied,
         "grid_origin": grid.origin.astype(np.float32),
+        "grid_shape": np.asarray(grid.navigable.shape, np.int32),
     }
 
 

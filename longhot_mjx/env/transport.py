@@ -257,6 +257,7 @@ class TransportEnv(Env):
                 world,
                 p.navigable,
                 p.grid_origin[ep],
+                p.grid_shape[ep],
                 p.cell_size,
                 p.goal[ep],
                 cfg.map_size,
