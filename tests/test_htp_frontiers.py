@@ -202,7 +202,7 @@ def test_nearest_frontier_goes_by_path_length_not_straight_lines():
     fs = detect_frontiers(win, agent_xy=agent)
     assert len(fs) == 2 and fs.reachable.all()
     a, b = (0, 1) if fs.centroids[0, 0] > 2.0 else (1, 0)
-    scores = NearestFrontier()(fs, agent)
+    scores = NearestFrontier(search_radius=None)(fs, agent)
     euclid = np.hypot(*(fs.points - agent).T)
     assert euclid[a] < euclid[b] and select_frontier(scores) == b
     assert -scores[b] == pytest.approx(euclid[b], rel=0.1)  # a straight path
@@ -210,6 +210,17 @@ def test_nearest_frontier_goes_by_path_length_not_straight_lines():
     dist = fr.geodesic_distances(win, agent)
     assert dist[win.to_cell(agent)[0], win.to_cell(agent)[1]] == pytest.approx(0.0, abs=1e-6)
     assert np.isinf(dist[s == OCCUPIED]).all()
+    # A bounded march: the same distances up to the bound, inf beyond.
+    near = fr.geodesic_distances(win, agent, max_distance=2.0)
+    within = dist <= 2.0
+    np.testing.assert_allclose(near[within], dist[within], atol=1e-4)
+    assert np.isinf(near[~within]).all() and within.sum() > 100
+    # NearestFrontier's growing search radius gives the exact distance of the frontiers it reaches.
+    small = NearestFrontier(search_radius=0.5)(fs, agent)
+    assert small[b] == pytest.approx(scores[b], abs=1e-4) and small[a] == -np.inf
+    np.testing.assert_allclose(
+        NearestFrontier(search_radius=None)(fs, agent), NearestFrontier(10.0)(fs, agent)
+    )
 
 
 def test_geodesic_distances_in_tiny_pockets():

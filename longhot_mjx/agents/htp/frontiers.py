@@ -26,7 +26,8 @@ frontiers with that parent, the one whose point is nearest the mean of their poi
 Scores: a `FrontierScorer` maps a `FrontierSet` and the agent's position to one score per frontier
 (higher is better, ``-inf`` never chosen); `select_frontier` takes the best. `NearestFrontier` scores by
 minus the geodesic distance from the agent over traversable cells (fast marching, as the scene's geodesic
-fields), i.e. the classic nearest frontier by path length on the explored map. `NodeDirectionScorer`
+fields), i.e. the classic nearest frontier by path length on the explored map (a growing search radius
+keeps it to a few milliseconds on large maps). `NodeDirectionScorer`
 gives each node-direction's representative frontier the score of its node-direction (the CNN exploration
 scores written into the graph, or a GCN's Q-values): HTP's weighted frontier exploration.
 """
@@ -152,8 +153,8 @@ def detect_frontiers(
     points = np.zeros((f, 2))
     point_cells = np.zeros((f, 2), np.int64)
     reachable = np.zeros(f, bool)
-    nearest_idx = None
     starts = np.concatenate([[0], np.cumsum(sizes)])
+    r = int(math.floor(config.max_snap / cs + 1e-9))
     for k in range(f):
         mem, pos = cells[starts[k] : starts[k + 1]], centres[starts[k] : starts[k + 1]]
         d = np.hypot(*(pos - centroids[k]).T)
@@ -164,12 +165,13 @@ def detect_frontiers(
             continue
         central = mem[int(np.argmin(d))]
         point_cells[k] = central
-        if reach.any():
-            if nearest_idx is None:
-                nearest_idx = ndi.distance_transform_edt(~reach, return_distances=False, return_indices=True)
-            snap = nearest_idx[:, central[0], central[1]]
-            if np.hypot(*(snap - central)) * cs <= config.max_snap + 1e-9:
-                point_cells[k], reachable[k] = snap, True
+        y0, x0 = max(0, central[0] - r), max(0, central[1] - r)
+        near = np.argwhere(reach[y0 : central[0] + r + 1, x0 : central[1] + r + 1]) + [y0, x0]
+        if len(near):
+            dn = np.hypot(*(near - central).T) * cs
+            i = int(np.argmin(dn))
+            if dn[i] <= config.max_snap + 1e-9:
+                point_cells[k], reachable[k] = near[i], True
     if f:
         points = window.to_world(point_cells)
     return FrontierSet(
@@ -263,12 +265,16 @@ def frontier_mask(frontiers: FrontierSet, num_nodes: int, num_directions: int = 
     return mask.reshape(num_nodes, num_directions)
 
 
-def geodesic_distances(window: MapWindow, source_xy: np.ndarray) -> np.ndarray:
+def geodesic_distances(
+    window: MapWindow, source_xy: np.ndarray, max_distance: float | None = None
+) -> np.ndarray:
     """float32 ``(h, w)`` metres from map-frame `source_xy` over traversable cells (inf: unreachable).
 
     Fast marching on the traversable cells (`scenes.occupancy.OccupancyGrid.geodesic_field`) from the
     source's cell, or from the nearest traversable cell when the source's is not traversable (the
-    distance then starts there).
+    distance then starts there). With `max_distance`, only a square of that half-size around the source
+    is marched: distances up to `max_distance` are the same (a path that short never leaves the square),
+    larger ones read inf.
     """
     trav = window.traversable
     out = np.full(window.shape, np.inf, np.float32)
@@ -278,25 +284,37 @@ def geodesic_distances(window: MapWindow, source_xy: np.ndarray) -> np.ndarray:
     start = _start_cell(window, trav, xy)
     if not (window.contains(window.to_cell(xy)) and trav[tuple(window.to_cell(xy))]):
         xy = window.to_world(start)
-    labels = ndi.label(trav)[0].astype(np.int32)
-    if (labels == labels[start[0], start[1]]).sum() < 2:
-        out[start[0], start[1]] = 0.0
-        return out
-    grid = OccupancyGrid(
-        navigable=trav,
-        origin=np.asarray(window.corner, np.float64),
-        cell_size=window.cell_size,
-        clearance=np.zeros(window.shape, np.float32),
-        labels=labels,
-    )
-    try:
-        field = grid.geodesic_field(xy)
-    except ValueError:  # a component too small for the marching front: straight lines are exact there
-        comp = np.argwhere(labels == labels[start[0], start[1]])
-        out[comp[:, 0], comp[:, 1]] = np.hypot(*(window.to_world(comp) - xy).T)
-        return out
-    field[field == UNREACHABLE] = np.inf
-    return field
+    y0, y1, x0, x1 = 0, trav.shape[0], 0, trav.shape[1]
+    if max_distance is not None:
+        r = int(math.ceil(max_distance / window.cell_size)) + 2
+        y0, y1 = max(0, start[0] - r), min(y1, start[0] + r + 1)
+        x0, x1 = max(0, start[1] - r), min(x1, start[1] + r + 1)
+    sub = trav[y0:y1, x0:x1]
+    corner = np.asarray(window.corner, np.float64) + np.array([x0, y0]) * window.cell_size
+    labels = ndi.label(sub)[0].astype(np.int32)
+    comp = labels == labels[start[0] - y0, start[1] - x0]
+    if comp.sum() < 2:
+        field = np.full(sub.shape, np.inf, np.float32)
+        field[start[0] - y0, start[1] - x0] = 0.0
+    else:
+        grid = OccupancyGrid(
+            navigable=sub,
+            origin=corner,
+            cell_size=window.cell_size,
+            clearance=np.zeros(sub.shape, np.float32),
+            labels=labels,
+        )
+        try:
+            field = grid.geodesic_field(xy)
+            field[field == UNREACHABLE] = np.inf
+        except ValueError:  # a component too small for the marching front: straight lines are exact there
+            cells = np.argwhere(comp)
+            field = np.full(sub.shape, np.inf, np.float32)
+            field[cells[:, 0], cells[:, 1]] = np.hypot(*(grid.to_world(cells) - xy).T)
+    if max_distance is not None:
+        field[field > max_distance] = np.inf
+    out[y0:y1, x0:x1] = field
+    return out
 
 
 class FrontierScorer(Protocol):
@@ -306,14 +324,35 @@ class FrontierScorer(Protocol):
 
 
 class NearestFrontier:
-    """HTP-NearestFrontier: minus the geodesic distance (m) from the agent to each frontier's point."""
+    """HTP-NearestFrontier: minus the geodesic distance (m) from the agent to each frontier's point.
+
+    Args:
+      search_radius: distances are marched out to this many metres, doubled until a reachable frontier
+        is within reach (or the whole window is covered); frontiers beyond the final radius score
+        ``-inf`` for this step, since a nearer one exists. None marches the whole window every time
+        (every score exact; slower on large maps).
+    """
+
+    def __init__(self, search_radius: float | None = 4.0):
+        if search_radius is not None and not search_radius > 0:
+            raise ValueError(f"search_radius must be positive or None, got {search_radius}")
+        self.search_radius = search_radius
 
     def __call__(self, frontiers: FrontierSet, agent_xy: np.ndarray) -> np.ndarray:
-        if len(frontiers) == 0:
-            return np.zeros(0)
-        dist = geodesic_distances(frontiers.window, agent_xy)
-        d = dist[frontiers.point_cells[:, 0], frontiers.point_cells[:, 1]].astype(np.float64)
-        return np.where(frontiers.reachable & np.isfinite(d), -d, -np.inf)
+        out = np.full(len(frontiers), -np.inf)
+        if len(frontiers) == 0 or not frontiers.reachable.any():
+            return out
+        win = frontiers.window
+        whole = float(np.hypot(*win.shape)) * win.cell_size
+        radius = self.search_radius
+        while True:
+            full = radius is None or radius >= whole
+            dist = geodesic_distances(win, agent_xy, None if full else radius)
+            d = dist[frontiers.point_cells[:, 0], frontiers.point_cells[:, 1]].astype(np.float64)
+            d = np.where(frontiers.reachable, d, np.inf)
+            if full or np.isfinite(d).any():
+                return np.where(np.isfinite(d), -d, -np.inf)
+            radius *= 2
 
 
 class NodeDirectionScorer:
