@@ -172,6 +172,21 @@ def test_segment_clear():
     assert not astar.segment_clear(passable, win, [2.9, 1.0], [3.6, 1.0], free_start=0.3)
 
 
+def test_face_heading_turns_the_short_way():
+    deg = math.radians
+    assert astar.face_heading(0.0, deg(15)) is None and astar.face_heading(0.0, deg(-15)) is None
+    assert astar.face_heading(0.0, deg(16)) == TURN_LEFT and astar.face_heading(0.0, deg(-16)) == TURN_RIGHT
+    assert astar.face_heading(deg(170), deg(-170)) == TURN_LEFT  # across the +-180 seam
+    assert astar.face_heading(deg(-170), deg(170)) == TURN_RIGHT
+    # Turning by 30 degrees always ends within 15 degrees: at most 6 turns, then None.
+    for target in np.linspace(-math.pi, math.pi, 37):
+        yaw, turns = 0.0, 0
+        while (a := astar.face_heading(yaw, target)) is not None:
+            yaw += deg(30) if a == TURN_LEFT else -deg(30)
+            turns += 1
+            assert turns <= 6
+
+
 # ------------------------------------------------------------------------------ driving the real rules
 PLAN = TinyGenerator()(0)
 GRID = OccupancyGrid.from_plan(PLAN, CELL)

@@ -277,6 +277,15 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+def face_heading(yaw: float, heading: float, tolerance_deg: float = 15.0) -> int | None:
+    """The turn towards `heading` (rad, map frame) from `yaw`: `TURN_LEFT` when it lies counter-clockwise,
+    `TURN_RIGHT` otherwise, None once within `tolerance_deg` (e.g. to face a node-direction's centre)."""
+    err = _wrap(float(heading) - float(yaw))
+    if abs(err) <= math.radians(tolerance_deg) + 1e-6:
+        return None
+    return TURN_LEFT if err > 0 else TURN_RIGHT
+
+
 class PointNavController:
     """Drives the agent to a map-frame point with FORWARD / TURN_LEFT / TURN_RIGHT (host-only).
 
@@ -389,11 +398,9 @@ class PointNavController:
                 return self._emit(None, REACHED, xy, snapped=self._plan.snapped, collided=collided)
 
         waypoint = self._waypoint(window, passable, xy, explored_map.config.agent_radius)
-        err = _wrap(math.atan2(waypoint[1] - xy[1], waypoint[0] - xy[0]) - yaw)
-        if abs(err) <= math.radians(cfg.heading_tolerance_deg) + 1e-6:
-            action = FORWARD
-        else:
-            action = TURN_LEFT if err > 0 else TURN_RIGHT
+        bearing = math.atan2(waypoint[1] - xy[1], waypoint[0] - xy[0])
+        turn = face_heading(yaw, bearing, cfg.heading_tolerance_deg)
+        action = FORWARD if turn is None else turn
         return self._emit(action, MOVING, xy, waypoint=waypoint, collided=collided)
 
     def _emit(self, action, status, xy, *, snapped=False, waypoint=None, collided=False) -> NavStep:
@@ -449,6 +456,7 @@ __all__ = [
     "PointNavController",
     "astar",
     "cost_map",
+    "face_heading",
     "path_cost",
     "plan_path",
     "segment_clear",

@@ -46,9 +46,10 @@ that an obstacle lies somewhere in it). For a wall face on a cell edge this bloc
 the ground-truth grid of `OccupancyGrid` blocks. Planning works on a `MapWindow`, the crop of the map
 around the observed cells, cached per map version.
 
-Speed (this project's 2-core CPU, NumPy; see tests/test_htp_map.py, which prints its measurement): an
-update costs about 0.4 ms at 64x64 and 1 ms at 128x128 with 0.1 m cells, about 0.6 ms and 1.6 ms with
-0.05 m cells.
+Speed (this project's shared 2-core CPU; medians over rendered frames of the tiny flat, printed by
+tests/test_htp_map.py): an update costs 0.5-0.6 ms at 64x64 and 0.6-1.0 ms at 128x128 with 0.1 m cells,
+0.5-0.8 ms and 0.9-1.4 ms with 0.05 m cells. A window (crop + inflation) of a 35 m x 35 m explored
+area takes about 0.15 ms.
 """
 
 from __future__ import annotations
