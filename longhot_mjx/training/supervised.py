@@ -148,6 +148,8 @@ class ClosenessTrainConfig:
     eval_near_fraction: float | None = None
     #: Non-wall objects the ray caster tests per column (`raycast.render`'s `layers`).
     render_layers: int = raycast.DEFAULT_LAYERS
+    #: Stop training (then save and evaluate) after this many seconds, if set (short GPU spells).
+    time_limit: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("num_objects", "num_episodes", "val_episodes", "workers", "batch_size", "num_steps"):
@@ -448,7 +450,9 @@ class ClosenessTrainer:
         state = self.init(rng) if state is None else state
         total = self.config.num_steps if num_steps is None else int(num_steps)
         done, history = 0, []
-        while done < total:
+        start = time.perf_counter()
+        limit = self.config.time_limit
+        while done < total and (limit is None or time.perf_counter() - start < limit):
             n = min(self.config.steps_per_call, total - done)
             t0 = time.perf_counter()
             state, m = self.steps(n)(state, self.pool, self.nav_box)
