@@ -117,3 +117,20 @@ def test_demo_writes_pictures_and_metrics(tmp_path):
     for name in ("topdown.png", "rgb.png", "depth.png"):
         assert (tmp_path / "episode_0" / name).stat().st_size > 0
     check_doc(read(tmp_path / "metrics.json"), "scripted", 2)
+
+
+@pytest.mark.slow
+def test_scripted_evaluation_reproduces_the_committed_numbers(tmp_path):
+    # results/scripted/test_default_32/metrics.json was written by
+    #   longhot evaluate --method scripted --split test --level default --episodes 32 --seed 0 \
+    #     --out results/scripted/test_default_32
+    from pathlib import Path
+
+    committed = read(Path(__file__).resolve().parents[1] / "results/scripted/test_default_32/metrics.json")
+    argv = ["evaluate", "--method", "scripted", "--split", "test", "--level", "default", "--episodes", "32"]
+    assert cli.main([*argv, "--seed", "0", "--out", str(tmp_path)]) == 0
+    doc = read(tmp_path / "metrics.json")
+    assert doc["records"] == committed["records"]
+    for k in METRIC_NAMES:
+        assert doc[k] == committed[k], k
+    assert doc["env_config"] == committed["env_config"]
