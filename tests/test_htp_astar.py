@@ -110,7 +110,7 @@ def room(h: int = 40, w: int = 60) -> np.ndarray:
 def test_plan_path_cost_is_dijkstra_on_the_cost_map():
     win = MapWindow.from_state(room(), CELL)
     weights = astar.cost_map(win)
-    plan = plan_path(win, [0.55, 0.55], [5.5, 3.5])
+    plan = plan_path(win, [0.55, 0.55], [5.5, 3.5], PlannerConfig(straightness=0.0))  # ties broken freely
     assert not plan.snapped and not plan.start_snapped
     start, goal = plan.cells[0], plan.cells[-1]
     assert tuple(goal) == tuple(win.to_cell(np.array([5.5, 3.5])))
@@ -120,6 +120,19 @@ def test_plan_path_cost_is_dijkstra_on_the_cost_map():
     np.testing.assert_allclose(plan.goal_xy, [5.5, 3.5])
     assert 5.0 < plan.length < 9.0  # through the door, not through the wall
     assert (np.abs(plan.points[:, 1][np.abs(plan.points[:, 0] - 3.05) < 0.06] - 2.0) < 0.45).all()
+    # The default tie-breaking towards straight paths costs next to nothing.
+    straight = plan_path(win, [0.55, 0.55], [5.5, 3.5])
+    assert plan.cost <= straight.cost <= 1.01 * plan.cost
+
+
+def test_ties_are_broken_towards_the_straight_path():
+    win = MapWindow.from_state(np.full((30, 80), FREE, np.int8), CELL)
+    for goal in ([7.55, 1.55], [5.05, 2.55], [2.05, 0.25]):
+        plan = plan_path(win, [0.55, 1.55], goal)
+        a, b = plan.points[0], plan.points[-1]
+        rel = plan.points - a
+        off = np.abs((b - a)[0] * rel[:, 1] - (b - a)[1] * rel[:, 0]) / np.hypot(*(b - a))
+        assert off.max() <= CELL * 0.75, (goal, off.max())  # within a cell of the straight segment
 
 
 def test_clearance_cost_keeps_paths_off_walls():
@@ -185,6 +198,26 @@ def test_face_heading_turns_the_short_way():
             yaw += deg(30) if a == TURN_LEFT else -deg(30)
             turns += 1
             assert turns <= 6
+
+
+def test_collisions_are_inferred_from_a_forward_that_did_not_move():
+    blank = np.full((16, 16), 5.0, np.float32)  # nothing within range: free ahead up to 5 m
+    m = ExploredMap()
+    m.update(blank, [0.0, 0.0, 0.0])
+    ctrl = PointNavController()
+    ctrl.set_goal([3.0, 0.0])
+    assert ctrl.step(m, [0.0, 0.0, 0.0]).action == FORWARD
+    nav = ctrl.step(m, [0.0, 0.0, 0.0])  # the FORWARD did not move the agent
+    assert nav.collided and m.state_at(np.array([0.45, 0.0])) == OCCUPIED
+    assert nav.action != FORWARD  # the next plan leaves the blocked step
+    # Told explicitly that nothing collided, or after a turn, nothing is inferred.
+    other = ExploredMap()
+    other.update(blank, [0.0, 0.0, 0.0])
+    ctrl.reset()
+    ctrl.set_goal([3.0, 0.0])
+    assert ctrl.step(other, [0.0, 0.0, 0.0]).action == FORWARD
+    assert not ctrl.step(other, [0.0, 0.0, 0.0], collided=False).collided
+    assert other.state_at(np.array([0.45, 0.0])) == FREE
 
 
 # ------------------------------------------------------------------------------ driving the real rules

@@ -91,14 +91,31 @@ def test_inflated_frontiers_snap_to_the_nearest_reachable_cell():
     s[25, 10:16] = FREE  # a 0.6 m gap in the north wall, onto unknown space
     s[23, 8:18] = OCCUPIED  # a table 0.2 m in front of it: every frontier cell is inflated
     win = MapWindow.from_state(s, CELL)
-    fs = detect_frontiers(win, agent_xy=np.array([1.0, 1.0]))
+    agent = np.array([1.0, 1.0])
+    assert len(detect_frontiers(win, agent_xy=agent)) == 0  # no traversable cell: dropped by default
+    fs = detect_frontiers(win, agent_xy=agent, config=FrontierConfig(require_traversable=False))
     assert len(fs) == 1 and fs.reachable[0]
-    assert (
-        fs.point_cells[0][0] == 20 and abs(fs.point_cells[0][1] - 12.5) <= 1.5
-    )  # 0.5 m below, past the table
-    near = detect_frontiers(win, agent_xy=np.array([1.0, 1.0]), config=FrontierConfig(max_snap=0.3))
+    # Snapped 0.5 m down, past the table.
+    assert fs.point_cells[0][0] == 20 and abs(fs.point_cells[0][1] - 12.5) <= 1.5
+    near = detect_frontiers(
+        win, agent_xy=agent, config=FrontierConfig(max_snap=0.3, require_traversable=False)
+    )
     assert not near.reachable[0]
     np.testing.assert_array_equal(near.point_cells[0], [25, 12])  # its central cell
+
+
+def test_free_cells_along_a_wall_are_no_frontier():
+    s = np.full((30, 40), FREE, np.int8)
+    s[0, :] = s[:, 0] = s[:, -1] = OCCUPIED
+    s[24, :] = OCCUPIED  # a wall's face
+    s[26:, :] = UNKNOWN  # unknown space behind it
+    # Row 25, a sliver beyond the face seen free (cells the face only clips): next to the unknown, 1 m
+    # long, but every cell within the agent's reach of the wall, so no view from the room can resolve it.
+    win = MapWindow.from_state(s, CELL)
+    assert len(detect_frontiers(win)) == 0
+    assert len(detect_frontiers(win, config=FrontierConfig(require_traversable=False))) == 1
+    s[24, 10:20] = FREE  # a 1 m gap in the wall: a way on, and a frontier
+    assert len(detect_frontiers(MapWindow.from_state(s, CELL))) == 1
 
 
 def test_tracker_assigns_and_keeps_parent_node_directions():
@@ -221,6 +238,27 @@ def test_nearest_frontier_goes_by_path_length_not_straight_lines():
     np.testing.assert_allclose(
         NearestFrontier(search_radius=None)(fs, agent), NearestFrontier(10.0)(fs, agent)
     )
+
+
+def test_every_reachable_frontier_has_a_finite_distance():
+    rng = np.random.default_rng(3)
+    checked = 0
+    for _ in range(20):
+        s = np.full((50, 50), FREE, np.int8)
+        s[rng.random((50, 50)) < 0.04] = OCCUPIED  # scattered obstacles: many pinches between inflations
+        for _ in range(4):
+            y, x = rng.integers(0, 45, 2)
+            s[y : y + rng.integers(2, 8), x : x + rng.integers(2, 8)] = UNKNOWN
+        win = MapWindow.from_state(s, CELL)
+        trav = np.argwhere(win.traversable)
+        if len(trav) == 0:
+            continue
+        agent = win.to_world(trav[rng.integers(len(trav))])
+        fs = detect_frontiers(win, agent_xy=agent, config=FrontierConfig(min_size=0.1))
+        scores = NearestFrontier(search_radius=None)(fs, agent)
+        np.testing.assert_array_equal(np.isfinite(scores), fs.reachable)
+        checked += len(fs)
+    assert checked > 20
 
 
 def test_geodesic_distances_in_tiny_pockets():

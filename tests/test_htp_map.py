@@ -49,10 +49,10 @@ def test_a_wall_ahead_gives_the_hand_computed_cells():
     assert cells_of(m.state, OCCUPIED) == {(C + dy, C + 20) for dy in range(-20, 21)}
     xy = m.to_world(np.argwhere(m.state != UNKNOWN))
     assert xy[:, 0].max() == pytest.approx(2.0) and xy[:, 0].min() >= -0.15
-    # Inside the view wedge (|y| < x) and short of the wall everything is free; nothing behind it is known.
-    for x in np.arange(0.3, 1.85, 0.1):
-        for y in np.arange(-0.9 * x, 0.9 * x, 0.1):
-            assert m.state_at(np.array([x, y])) == FREE, (x, y)
+    # Every cell wholly inside the view wedge (|y| < x) short of the wall is free; nothing behind it is known.
+    for ix in range(3, 19):
+        for iy in range(-ix + 2, ix - 1):
+            assert m.state[C + iy, C + ix] == FREE, (ix, iy)
     assert (m.state[:, C + 21 :] == UNKNOWN).all()
     assert m.state[C, C] == FREE  # the agent's own cell
     assert m.observed_bounds == (C - 20, C + 21, C - 1, C + 21)
@@ -71,8 +71,12 @@ def test_nothing_in_range_is_free_up_to_max_depth():
     m.update(synthetic_depth(128, 128, None), [0.0, 0.0, 0.0])
     assert not (m.state == OCCUPIED).any()
     free = m.to_world(np.argwhere(m.state == FREE))
-    assert free[:, 0].max() == pytest.approx(5.0)  # planar max_depth along the optical axis
-    assert m.state_at(np.array([4.9, 0.0])) == FREE and m.state_at(np.array([5.2, 0.0])) == UNKNOWN
+    # Samples every 0.07 m from 0.035 m: the last, 4.935 m ahead, lies in the cell centred 4.9 m ahead.
+    assert free[:, 0].max() == pytest.approx(4.9)
+    assert m.state_at(np.array([4.9, 0.0])) == FREE and m.state_at(np.array([5.0, 0.0])) == UNKNOWN
+    # The whole view wedge out to 4.85 m is free (cells wholly inside it).
+    for ix in range(3, 49):
+        assert (m.state[C - ix + 2 : C + ix - 1, C + ix] == FREE).all(), ix
 
 
 def test_frames_match_the_env_odometry():
@@ -221,6 +225,31 @@ def test_rendered_views_of_the_tiny_flat_match_the_ground_truth(render):
     ok = win.contains(win.to_cell(mapping.world_to_map(room1, START)))
     cells = win.to_cell(mapping.world_to_map(room1, START))[ok]
     assert ok.all() and win.traversable[cells[:, 0], cells[:, 1]].mean() >= 0.9
+
+
+def test_the_floor_behind_low_furniture_is_seen_densely():
+    # A box 0.4 m high from 1.0 to 1.5 m ahead, 6 m wide: rays over its far top edge meet the floor from
+    # 1.5 * 0.88 / 0.48 = 2.75 m on; between 1.5 and 2.75 m the floor is hidden.
+    rgb, cls = raycast.cylinder_style()
+    scene = raycast.RenderScene(
+        box_min=jnp.asarray([[1.0, -3.0, 0.0]], jnp.float32),
+        box_max=jnp.asarray([[1.5, 3.0, 0.4]], jnp.float32),
+        box_rgb=jnp.full((1, 3), 0.5, jnp.float32),
+        box_class=jnp.zeros(1, jnp.int32),
+        box_valid=jnp.ones(1, bool),
+        cyl_xy=jnp.zeros((raycast.NUM_CYLINDERS, 2), jnp.float32),
+        cyl_rgb=jnp.asarray(rgb),
+        cyl_class=jnp.asarray(cls),
+        cyl_visible=jnp.zeros(raycast.NUM_CYLINDERS, bool),
+    )
+    depth = jax.jit(lambda sc: raycast.render(sc, jnp.zeros(3), CameraConfig(64, 64))[1])(scene)
+    m = ExploredMap()
+    m.update(np.asarray(depth), [0.0, 0.0, 0.0])
+    ahead = lambda x0, x1: m.state[C - 5 : C + 6, C + x0 : C + x1 + 1]  # noqa: E731  |y| <= 0.5 m
+    assert (ahead(6, 9) == FREE).all()  # in front of the box
+    assert (ahead(10, 10) == OCCUPIED).all()  # its near face
+    assert (ahead(16, 26) == UNKNOWN).all()  # hidden behind it
+    assert (ahead(29, 48) == FREE).all()  # the floor seen over it, every cell
 
 
 def test_a_removed_object_clears_and_walls_stay(render):

@@ -16,17 +16,22 @@ all positions in the odometry (map) frame:
   wall than the inflated map allows, which the 0.1 m cells can make happen).
 * Goal: its cell if it is reachable from the start; otherwise (blocked, unknown, on an object, outside the
   window) the nearest reachable cell by Euclidean distance, and the plan says it was *snapped*.
+* Ties: straight and diagonal moves costing the same, many cell paths are equally cheap and pyastar2d
+  returns an arbitrary, often zig-zagging one; a small ``straightness`` weight per metre off the straight
+  start-goal segment makes it return the straightest.
 
 Following (`PointNavController`): each step, the path point nearest the agent marks its progress; the
 *waypoint* is the farthest path point at most ``lookahead`` metres further along the path that the agent
-sees in a straight line over passable cells (the goal itself when it is that point). That straightens the
-zig-zags that equal straight and diagonal costs allow. The agent turns towards the waypoint (TURN_LEFT
+sees in a straight line over passable cells (the goal itself when it is that point), which cuts the
+corners of the cell path. The agent turns towards the waypoint (TURN_LEFT
 when it lies to the left, counter-clockwise) until it is within ``heading_tolerance_deg`` (15 degrees:
 half a turn, so a heading always exists), then goes FORWARD. It re-plans when the goal changes, after a
 collision, when a cell of the remaining path stops being passable, when it is farther than
 ``max_deviation`` from the path, and every ``replan_every`` steps. A collision (a FORWARD that did not
 move the agent) also marks an obstacle on the map one agent radius beyond the blocked step, so the next
-plan goes around what the depth did not show. The goal is *reached* within ``goal_tolerance`` metres.
+plan goes around what the depth did not show. The goal is *reached* within ``goal_tolerance`` metres; a
+snapped goal is re-planned once on arrival (the map may now show a way on) before the controller reports
+it reached with ``snapped=True``.
 """
 
 from __future__ import annotations
@@ -56,6 +61,9 @@ class PlannerConfig:
       clearance_cost: the most weight added to a cell next to an inflated cell.
       clearance_range: cells farther than this from every inflated cell get no added weight.
       max_snap: a goal farther than this from every reachable cell is unreachable (None: no limit).
+      straightness: weight added per metre a cell lies off the straight segment from start to goal, to
+        break pyastar2d's ties between equally cheap cell paths in favour of the straightest (a path
+        then costs at most this much per cell and metre of deviation more than the cheapest).
     """
 
     allow_diagonal: bool = True
@@ -63,6 +71,7 @@ class PlannerConfig:
     clearance_cost: float = 2.0
     clearance_range: float = 0.4
     max_snap: float | None = None
+    straightness: float = 0.01
 
     def __post_init__(self) -> None:
         if self.unknown_cost is not None and not self.unknown_cost >= 1:
@@ -71,6 +80,8 @@ class PlannerConfig:
             raise ValueError("clearance_cost and clearance_range must be >= 0")
         if self.max_snap is not None and self.max_snap < 0:
             raise ValueError(f"max_snap must be >= 0 (or None), got {self.max_snap}")
+        if self.straightness < 0:
+            raise ValueError(f"straightness must be >= 0, got {self.straightness}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -147,6 +158,17 @@ def _nearest(cells: np.ndarray, window: MapWindow, xy: np.ndarray) -> tuple[np.n
     return cells[i], float(d[i])
 
 
+def _segment_distance(window: MapWindow, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """float32 ``(h, w)`` metres from each cell centre to the segment between cells `a` and `b`."""
+    h, w = window.shape
+    ys = (np.arange(h, dtype=np.float64) - a[0])[:, None]
+    xs = (np.arange(w, dtype=np.float64) - a[1])[None, :]
+    dy, dx = float(b[0] - a[0]), float(b[1] - a[1])
+    length2 = dy * dy + dx * dx
+    t = np.clip((ys * dy + xs * dx) / length2, 0.0, 1.0) if length2 > 0 else np.zeros((h, w))
+    return (np.hypot(ys - t * dy, xs - t * dx) * window.cell_size).astype(np.float32)
+
+
 def plan_path(
     window: MapWindow, start_xy: np.ndarray, goal_xy: np.ndarray, config: PlannerConfig | None = None
 ) -> Plan | None:
@@ -175,7 +197,10 @@ def plan_path(
         if config.max_snap is not None and dist > config.max_snap:
             return None
         end_xy = window.to_world(goal)
-    cells = astar(weights, tuple(start), tuple(goal), config.allow_diagonal)
+    search = weights
+    if config.straightness > 0:
+        search = weights + np.float32(config.straightness) * _segment_distance(window, start, goal)
+    cells = astar(search, tuple(start), tuple(goal), config.allow_diagonal)
     if cells is None:  # cannot happen within one component; kept as a guard against a library change
         return None
     steps = np.abs(np.diff(cells, axis=0))
@@ -306,7 +331,7 @@ class PointNavController:
         self._progress = 0
         self._since_plan = 0
         self._last_action: int | None = None
-        self._last_xy: np.ndarray | None = None
+        self._last_pose: np.ndarray | None = None
 
     @property
     def goal(self) -> np.ndarray | None:
@@ -348,8 +373,9 @@ class PointNavController:
           explored_map: the map, already updated with this step's observation (collisions are marked
             on it when ``config.mark_collisions``).
           odometry: float ``(3,)`` the agent's map-frame ``(x, y, yaw)``.
-          collided: whether the previous FORWARD was blocked; None infers it (a FORWARD that moved the
-            agent less than a millimetre).
+          collided: whether the previous FORWARD was blocked (the env's ``collided``). None infers it
+            from the odometry: the controller's last action was FORWARD and the pose did not change. Pass
+            it explicitly when other modules may act between two calls (or `reset` the controller).
         """
         if self._goal is None:
             raise ValueError("PointNavController.step before set_goal")
@@ -359,10 +385,12 @@ class PointNavController:
         cfg = self.config
         xy, yaw = pose[:2], float(pose[2])
         if collided is None:
+            last = self._last_pose
             collided = (
                 self._last_action == FORWARD
-                and self._last_xy is not None
-                and float(np.hypot(*(xy - self._last_xy))) < 1e-3
+                and last is not None
+                and float(np.hypot(*(xy - last[:2]))) < 1e-3
+                and abs(_wrap(yaw - last[2])) < 1e-6
             )
         collided = bool(collided) and self._last_action == FORWARD
         if collided and cfg.mark_collisions:
@@ -387,25 +415,25 @@ class PointNavController:
                 self._replan(window, xy)
                 replanned = True
         if self._plan is None:
-            return self._emit(None, UNREACHABLE, xy, collided=collided)
+            return self._emit(None, UNREACHABLE, pose, collided=collided)
 
         if float(np.hypot(*(self._plan.goal_xy - xy))) <= cfg.goal_tolerance:
             if self._plan.snapped and not replanned:  # the map may now show a way further
                 self._replan(window, xy)
                 if self._plan is None:
-                    return self._emit(None, UNREACHABLE, xy, collided=collided)
+                    return self._emit(None, UNREACHABLE, pose, collided=collided)
             if float(np.hypot(*(self._plan.goal_xy - xy))) <= cfg.goal_tolerance:
-                return self._emit(None, REACHED, xy, snapped=self._plan.snapped, collided=collided)
+                return self._emit(None, REACHED, pose, snapped=self._plan.snapped, collided=collided)
 
         waypoint = self._waypoint(window, passable, xy, explored_map.config.agent_radius)
         bearing = math.atan2(waypoint[1] - xy[1], waypoint[0] - xy[0])
         turn = face_heading(yaw, bearing, cfg.heading_tolerance_deg)
         action = FORWARD if turn is None else turn
-        return self._emit(action, MOVING, xy, waypoint=waypoint, collided=collided)
+        return self._emit(action, MOVING, pose, waypoint=waypoint, collided=collided)
 
-    def _emit(self, action, status, xy, *, snapped=False, waypoint=None, collided=False) -> NavStep:
+    def _emit(self, action, status, pose, *, snapped=False, waypoint=None, collided=False) -> NavStep:
         self._last_action = action
-        self._last_xy = xy.copy()
+        self._last_pose = pose.copy()
         plan = self._plan
         return NavStep(
             action=action,

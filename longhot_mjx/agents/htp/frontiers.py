@@ -5,12 +5,17 @@ positions in the odometry (map) frame:
 
 * a *frontier cell* is a FREE cell with an UNKNOWN 4-neighbour; frontier cells form frontiers as
   8-connected clusters, and clusters shorter than ``min_size`` metres (fewer than
-  ``ceil(min_size / cell_size)`` cells) are dropped;
+  ``ceil(min_size / cell_size)`` cells) are dropped, as are clusters with no traversable cell (with
+  ``require_traversable``): those run along a wall, free cells that the wall's face only clips, next to
+  the unknown space behind the wall, which no view can reveal (a gap in a wall wide enough to show a
+  traversable cell is wide enough to pass);
 * a frontier's *representative point* is a reachable cell: the frontier's own reachable cell nearest its
   centroid, or when none of its cells is reachable (frontier cells often lie in the inflated band along
   a wall) the reachable cell nearest its central cell, if within ``max_snap``; otherwise the frontier is
   unreachable (its point is then its central cell). Reachable: traversable (known free, not inflated) and,
-  given the agent's position, 8-connected to the agent's cell (or the nearest traversable cell to it).
+  given the agent's position, 4-connected to the agent's cell (or the nearest traversable cell to it):
+  4-connected, as the fast marching of `geodesic_distances` spreads, so that every reachable frontier has
+  a finite distance (and A*, 8-connected, reaches it too).
 
 Parent node-directions (`FrontierTracker`): a frontier none of whose cells was a frontier cell at the
 previous update is *new* and gets the agent's current node ``i`` and the direction bin of the bearing
@@ -53,10 +58,11 @@ _KEY = 1 << 32
 
 @dataclasses.dataclass(frozen=True)
 class FrontierConfig:
-    """Attributes: min_size (m of frontier, see module docstring), max_snap (m)."""
+    """Attributes: min_size (m of frontier), max_snap (m), require_traversable (see module docstring)."""
 
     min_size: float = 0.5
     max_snap: float = 1.0
+    require_traversable: bool = True
 
     def __post_init__(self) -> None:
         if self.min_size < 0 or self.max_snap < 0:
@@ -105,7 +111,7 @@ def frontier_cells(state: np.ndarray) -> np.ndarray:
 
 
 def reachable_mask(window: MapWindow, agent_xy: np.ndarray | None = None) -> np.ndarray:
-    """bool ``(h, w)``: traversable cells, 8-connected to the agent's cell if `agent_xy` is given.
+    """bool ``(h, w)``: traversable cells, 4-connected to the agent's cell if `agent_xy` is given.
 
     The agent's cell is replaced by the nearest traversable cell when it is not traversable itself.
     """
@@ -113,7 +119,7 @@ def reachable_mask(window: MapWindow, agent_xy: np.ndarray | None = None) -> np.
     if agent_xy is None or not trav.any():
         return trav
     start = _start_cell(window, trav, np.asarray(agent_xy, np.float64))
-    labels, _ = ndi.label(trav, structure=_EIGHT)
+    labels, _ = ndi.label(trav)
     return labels == labels[start[0], start[1]]
 
 
@@ -136,6 +142,8 @@ def detect_frontiers(
     owner = labels[cells[:, 0], cells[:, 1]] - 1
     sizes = np.bincount(owner, minlength=n)
     keep = sizes >= max(1, math.ceil(config.min_size / cs - 1e-9))
+    if config.require_traversable:
+        keep &= np.bincount(owner, window.traversable[cells[:, 0], cells[:, 1]], minlength=n) > 0
     remap = np.cumsum(keep) - 1
     sel = keep[owner]
     cells, owner, sizes = cells[sel], remap[owner[sel]], sizes[keep]

@@ -21,9 +21,17 @@ and ``camera_height + v d`` above the floor. Then:
   the blocking points of neighbouring columns (each column's nearest hit) closer than ``max_gap`` are
   joined by a segment of hits: far from the camera columns sample a wall more sparsely than the cells,
   and a gap narrower than the agent (``max_gap`` = its diameter) is no passage anyway;
-* each column's horizontal ray is *seen free* from the camera up to one cell short of its nearest hit, or
-  up to ``max_depth`` (planar) where the column hits nothing; floor points (below ``floor_height``) and
-  the cells lying wholly inside the agent's own disc (``agent_radius``) are seen free too;
+* free space is tested on a fixed lattice of floor points in the camera frame (spacing ``0.7 cell_size``,
+  so every cell inside the view holds one; planar distance up to ``max_depth``): a point at planar
+  distance ``p`` in the pixel column ``c`` is *seen free* when the lowest row whose ray meets the floor at
+  or beyond ``p`` saw the floor (its depth is its floor distance, or ``max_depth`` when that is farther),
+  or hit something at least a cell beyond ``p``, and ``p`` is not within a cell of the column's nearest
+  hit (a cell holding part of a surface is left to the hits). That ray passes over the point, and the row
+  below met the floor (or something) before it, so nothing as tall as the gap between the two rays stands
+  there (under 0.25 m within 5 m at 64 rows; furniture is at least 0.4 m high). Points nearer than the bottom
+  row's floor distance (0.88 m) are below the view: they are free when short, by a cell, of the column's
+  nearest hit. This sees the floor behind low furniture as densely as in front of it. The cells lying
+  wholly inside the agent's own disc (``agent_radius``) are seen free too;
 * per cell an integer evidence is kept: a frame that hits the cell adds ``hit_evidence``, a frame that
   sees it free without hitting it subtracts ``miss_evidence``, clipped to ``evidence_range``. A cell is
   OCCUPIED while its evidence is positive, FREE once seen with evidence <= 0, UNKNOWN until first seen.
@@ -70,6 +78,8 @@ UNKNOWN, FREE, OCCUPIED = 0, 1, 2
 _NO_HIT_EPS = 1e-3
 #: Depths of vertically neighbouring pixels closer than this (metres) give one obstacle point.
 _SAME_DEPTH = 1e-3
+#: Relative tolerance of "this pixel saw the floor" (depth buffers are not exact).
+_FLOOR_TOL = 2e-3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,7 +91,6 @@ class MapConfig:
       half_extent: the grid covers at least ``[-half_extent, half_extent]`` around the start in x and y.
       agent_radius: radius of the agent disc (footprint seen free; inflation of obstacles).
       camera_height, hfov_deg, max_depth: the camera (SPEC §3 defaults, `render.camera`).
-      floor_height: points at most this high are floor (seen free).
       obstacle_heights: (low, high) heights of points that are obstacle hits; high stays below the
         ceiling (`render.camera.CEILING_HEIGHT`).
       max_gap: blocking points of neighbouring columns closer than this are joined by hits.
@@ -94,7 +103,6 @@ class MapConfig:
     camera_height: float = CAMERA_HEIGHT
     hfov_deg: float = HFOV_DEG
     max_depth: float = MAX_DEPTH
-    floor_height: float = 0.05
     obstacle_heights: tuple[float, float] = (0.1, 2.2)
     max_gap: float = 2 * AGENT_RADIUS
     hit_evidence: int = 3
@@ -111,10 +119,10 @@ class MapConfig:
         if not 0 < self.hfov_deg < 180:
             raise ValueError(f"hfov_deg must be in (0, 180), got {self.hfov_deg}")
         lo, hi = self.obstacle_heights
-        if not self.floor_height < lo < hi < CEILING_HEIGHT:
+        if not 0 < lo < hi < CEILING_HEIGHT:
             raise ValueError(
-                f"need floor_height < obstacle_heights[0] < obstacle_heights[1] < ceiling "
-                f"({CEILING_HEIGHT} m), got {self.floor_height}, {self.obstacle_heights}"
+                f"need 0 < obstacle_heights[0] < obstacle_heights[1] < ceiling ({CEILING_HEIGHT} m), "
+                f"got {self.obstacle_heights}"
             )
         emin, emax = self.evidence_range
         if not (emin <= 0 < emax <= 127 and emin >= -128):
@@ -244,8 +252,11 @@ class _RayTable:
 
     u: np.ndarray  # float64 (W,) rightward slope of each column
     v: np.ndarray  # float64 (H,) upward slope of each row
-    t: np.ndarray  # float64 (S,) planar distances sampled along each column's free ray
-    scale: np.ndarray  # float64 (W,) horizontal metres per planar metre of each column
+    fwd: np.ndarray  # float64 (S,) planar distance of each floor sample (camera frame, ahead)
+    right: np.ndarray  # float64 (S,) its offset to the right (m)
+    col: np.ndarray  # int64 (S,) the pixel column it lies in
+    row: np.ndarray  # int64 (S,) the lowest row whose ray meets the floor at or beyond it (-1: below view)
+    floor: np.ndarray  # float64 (S,) that row's floor distance, capped at max_depth
 
 
 class ExploredMap:
@@ -392,17 +403,21 @@ class ExploredMap:
         rows, cols = np.nonzero(obstacle & ~repeat)
         hit_x = [x + d[rows, cols] * dir_x[cols]]
         hit_y = [y + d[rows, cols] * dir_y[cols]]
-        rows_f, cols_f = np.nonzero(hit & (z <= cfg.floor_height))
-        miss_x = [x + d[rows_f, cols_f] * dir_x[cols_f]]
-        miss_y = [y + d[rows_f, cols_f] * dir_y[cols_f]]
-
         # Each column's nearest hit blocks its horizontal ray.
         d_block = np.where(obstacle, d, np.inf).min(axis=0)  # (W,)
         blocked = np.isfinite(d_block)
-        limit = np.where(blocked, d_block - self.cell_size / tab.scale, cfg.max_depth)
-        ci, ti = np.nonzero(tab.t[None, :] < limit[:, None])
-        miss_x.append(x + tab.t[ti] * dir_x[ci])
-        miss_y.append(y + tab.t[ti] * dir_y[ci])
+
+        # Floor samples: seen over by the lowest ray reaching beyond them, or short of the column's hit.
+        margin = self.cell_size
+        near = tab.row < 0
+        ray_depth = d[np.maximum(tab.row, 0), tab.col]
+        seen = (ray_depth >= tab.floor - _FLOOR_TOL * (1 + tab.floor)) | (tab.fwd < ray_depth - margin)
+        # Not within a cell of the column's nearest hit: a cell holding part of it is left to the hits.
+        first = d_block[tab.col]
+        free = np.where(near, tab.fwd < first - margin, seen & (np.abs(tab.fwd - first) > margin))
+        fx, fr = tab.fwd[free], tab.right[free]
+        miss_x = [x + fx * c + fr * s]
+        miss_y = [y + fx * s - fr * c]
 
         # Join the blocking points of neighbouring columns that lie closer than max_gap.
         bx = x + np.where(blocked, d_block, 0.0) * dir_x
@@ -451,10 +466,35 @@ class ExploredMap:
                 )
             )
             u, v = u.astype(np.float64), v.astype(np.float64)
-            scale = np.hypot(1.0, u)
-            step = self.cell_size / 2 / scale.max()
-            t = np.arange(int(math.ceil(cfg.max_depth / step))) * step
-            self._tables[hw] = _RayTable(u=u, v=v, t=t, scale=scale)
+            w = hw[1]
+            tan_h = math.tan(math.radians(cfg.hfov_deg) / 2)
+            # A square lattice of step 0.7 cells: its covering radius (0.49 cells) is below the inscribed
+            # radius of a cell, so every cell inside the view holds a sample, whatever the heading.
+            step = 0.7 * self.cell_size
+            fwd = np.arange(step / 2, cfg.max_depth + 1e-9, step)
+            side = np.arange(-cfg.max_depth * tan_h, cfg.max_depth * tan_h + step, step)
+            ff, rr = (a.ravel() for a in np.meshgrid(fwd, side, indexing="ij"))
+            col = np.floor((rr / ff / tan_h + 1) * w / 2).astype(np.int64)
+            floor_rows = np.nonzero(v < 0)[0]  # top to bottom: floor distances decrease
+            dist = cfg.camera_height / -v[floor_rows]
+            # The lowest row with a floor distance >= the sample's: count the rows that reach that far.
+            n_reach = np.searchsorted(-dist, -ff, side="right")
+            near = ff < dist[-1]
+            # Keep samples inside the view: within the image columns, and not beyond every row's reach
+            # (only in images of a few rows).
+            keep = (col >= 0) & (col < w) & (near | (n_reach > 0))
+            ff, rr, col, n_reach, near = ff[keep], rr[keep], col[keep], n_reach[keep], near[keep]
+            row = np.where(near, -1, floor_rows[0] + n_reach - 1)
+            floor = np.where(near, 0.0, np.minimum(dist[np.maximum(n_reach - 1, 0)], cfg.max_depth))
+            self._tables[hw] = _RayTable(
+                u=u,
+                v=v,
+                fwd=ff,
+                right=rr,
+                col=col,
+                row=row.astype(np.int64),
+                floor=floor,
+            )
         return self._tables[hw]
 
     def _points_to_cells(self, px: np.ndarray, py: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
