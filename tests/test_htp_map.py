@@ -227,6 +227,24 @@ def test_rendered_views_of_the_tiny_flat_match_the_ground_truth(render):
     assert ok.all() and win.traversable[cells[:, 0], cells[:, 1]].mean() >= 0.9
 
 
+def test_the_host_renderer_gives_the_same_map(render):
+    from longhot_mjx.render.host import HostRenderer
+    from longhot_mjx.scenes import mjcf
+
+    slots = mjcf.slots_for("tiny")
+    model = mjcf.build_model(slots)
+    mjcf.apply_layout(model, PLAN, slots)
+    maps = [ExploredMap(), ExploredMap()]
+    with HostRenderer(model, CameraConfig(64, 64)) as host:
+        for x, y in [(1.5, 2.0), (5.0, 3.0)]:
+            for k in range(12):
+                pose = np.array([x, y, START[2] + k * math.pi / 6])
+                maps[0].update(host.render_pose(*pose)[1], odometry_of(pose))
+                maps[1].update(render(pose), odometry_of(pose))
+    assert (maps[0].state != UNKNOWN).sum() > 3000
+    assert (maps[0].state != maps[1].state).sum() <= 5
+
+
 def test_the_floor_behind_low_furniture_is_seen_densely():
     # A box 0.4 m high from 1.0 to 1.5 m ahead, 6 m wide: rays over its far top edge meet the floor from
     # 1.5 * 0.88 / 0.48 = 2.75 m on; between 1.5 and 2.75 m the floor is hidden.
