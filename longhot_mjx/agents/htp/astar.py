@@ -170,16 +170,23 @@ def _segment_distance(window: MapWindow, a: np.ndarray, b: np.ndarray) -> np.nda
 
 
 def plan_path(
-    window: MapWindow, start_xy: np.ndarray, goal_xy: np.ndarray, config: PlannerConfig | None = None
+    window: MapWindow,
+    start_xy: np.ndarray,
+    goal_xy: np.ndarray,
+    config: PlannerConfig | None = None,
+    weights: np.ndarray | None = None,
 ) -> Plan | None:
     """A* from map-frame `start_xy` to `goal_xy` (both ``(2,)``) on `window`; None if nothing is passable
-    around the start or the goal is farther than ``max_snap`` from every reachable cell."""
+    around the start or the goal is farther than ``max_snap`` from every reachable cell.
+
+    `weights`: ``cost_map(window, config)`` if already computed (it is not checked)."""
     config = config or PlannerConfig()
     start_xy = np.asarray(start_xy, np.float64).reshape(2)
     goal_xy = np.asarray(goal_xy, np.float64).reshape(2)
     if not (np.isfinite(start_xy).all() and np.isfinite(goal_xy).all()):
         raise ValueError("start and goal must be finite")
-    weights = cost_map(window, config)
+    if weights is None:
+        weights = cost_map(window, config)
     passable = np.isfinite(weights)
     if not passable.any():
         return None
@@ -351,9 +358,9 @@ class PointNavController:
             self._goal = g
             self._plan = None
 
-    def _replan(self, window: MapWindow, xy: np.ndarray) -> None:
+    def _replan(self, window: MapWindow, xy: np.ndarray, weights: np.ndarray) -> None:
         assert self._goal is not None
-        self._plan = plan_path(window, xy, self._goal, self.planner)
+        self._plan = plan_path(window, xy, self._goal, self.planner, weights)
         self._path_global = None if self._plan is None else window.to_global(self._plan.cells)
         self._progress = 0
         self._since_plan = 0
@@ -408,18 +415,18 @@ class PointNavController:
             or self._since_plan >= cfg.replan_every
             or self._path_blocked(window, passable)
         ):
-            self._replan(window, xy)
+            self._replan(window, xy, weights)
             replanned = True
         if self._plan is not None and not replanned:
             if self._deviation(window, xy) > cfg.max_deviation:
-                self._replan(window, xy)
+                self._replan(window, xy, weights)
                 replanned = True
         if self._plan is None:
             return self._emit(None, UNREACHABLE, pose, collided=collided)
 
         if float(np.hypot(*(self._plan.goal_xy - xy))) <= cfg.goal_tolerance:
             if self._plan.snapped and not replanned:  # the map may now show a way further
-                self._replan(window, xy)
+                self._replan(window, xy, weights)
                 if self._plan is None:
                     return self._emit(None, UNREACHABLE, pose, collided=collided)
             if float(np.hypot(*(self._plan.goal_xy - xy))) <= cfg.goal_tolerance:
