@@ -27,7 +27,9 @@ def main(argv: list[str] | None = None) -> int:
     """Parse `argv` and run the chosen sub-command; user errors print one line and exit with 2."""
     from longhot_mjx.errors import LongHotError
 
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    args._argv = argv  # the command line as given, for provenance in results
     try:
         return int(args._run(args) or 0)
     except LongHotError as err:

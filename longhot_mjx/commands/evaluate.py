@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import shlex
 from pathlib import Path
 
 from longhot_mjx.commands.generate import _non_negative, _num_objects, _positive
@@ -88,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
         video_dir=Path(args.out) / "videos",
     )
     doc["env_config"] = dataclasses.asdict(config)
+    doc["command"] = shlex.join(["longhot", *getattr(args, "_argv", [])])
     out = Path(args.out) / "metrics.json"
     write_json(out, doc)
     print(format_table([doc]))

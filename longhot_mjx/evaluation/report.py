@@ -1,0 +1,66 @@
+"""Markdown tables of evaluation results: metrics.json documents -> the paper's table, with provenance.
+
+Host-only. Each row is one metrics.json written by `longhot evaluate` (mean and 95% CI per metric, in
+percent except Energy); below the table, each row's command, commit, device and wall time, so every figure
+can be re-run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from longhot_mjx.env.metrics import METRIC_NAMES
+from longhot_mjx.errors import LongHotError
+
+HEADERS = {
+    "success": "Success",
+    "progress": "Progress",
+    "spl": "SPL",
+    "ppl": "PPL",
+    "energy": "Energy",
+    "picked": "%Picked",
+}
+
+
+def read_metrics(path: str | os.PathLike) -> dict[str, Any]:
+    """A metrics.json document (checked for the fields a table needs)."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise LongHotError(f"{path}: not a readable metrics.json ({err})") from err
+    missing = [k for k in ("method", "episodes", *METRIC_NAMES) if k not in doc]
+    if missing:
+        raise LongHotError(f"{path}: not a metrics.json of `longhot evaluate` (missing {missing})")
+    return doc
+
+
+def _cell(doc: dict[str, Any], key: str) -> str:
+    m, (lo, hi) = doc[key]["mean"], doc[key]["ci95"]
+    if key == "energy":
+        return f"{m:.2f} [{lo:.2f}, {hi:.2f}]"
+    return f"{100 * m:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]"
+
+
+def markdown_table(docs: Sequence[dict[str, Any]], labels: Sequence[str] | None = None) -> str:
+    """The table (one row per document) and a numbered provenance list under it."""
+    labels = list(labels) if labels is not None else [d["method"] for d in docs]
+    if len(labels) != len(docs):
+        raise ValueError("one label per document")
+    head = "| | Method | N | " + " | ".join(HEADERS[k] for k in METRIC_NAMES) + " |"
+    rule = "|---|---|---:|" + "---:|" * len(METRIC_NAMES)
+    rows = [
+        f"| {i + 1} | {label} | {d['episodes']} | " + " | ".join(_cell(d, k) for k in METRIC_NAMES) + " |"
+        for i, (label, d) in enumerate(zip(labels, docs, strict=True))
+    ]
+    notes = []
+    for i, d in enumerate(docs):
+        ck = f", checkpoint `{d['checkpoint']}`" if d.get("checkpoint") else ""
+        secs = f", {d['seconds']:.0f} s" if d.get("seconds") is not None else ""
+        cmd = d.get("command") or "(command not recorded)"
+        notes.append(f"{i + 1}. `{cmd}` — commit {d.get('commit', '?')}, {d.get('device', '?')}{secs}{ck}")
+    return "\n".join([head, rule, *rows, "", *notes]) + "\n"

@@ -1,0 +1,45 @@
+"""Markdown result tables from metrics.json documents."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from longhot_mjx.errors import LongHotError
+from longhot_mjx.evaluation.report import markdown_table, read_metrics
+
+
+def doc(method, success):
+    d = {"method": method, "episodes": 10, "commit": "abc1234", "device": "CPU: test", "seconds": 12.3}
+    for k in ("success", "progress", "spl", "ppl", "picked"):
+        d[k] = {"mean": success, "ci95": [success / 2, min(1.0, success * 1.5)]}
+    d["energy"] = {"mean": 0.25, "ci95": [0.2, 0.3]}
+    d["command"] = f"longhot evaluate --method {method} --out x"
+    return d
+
+
+def test_table_rows_and_provenance():
+    text = markdown_table([doc("nomap", 0.4), doc("scripted", 1.0)], labels=["NoMap", "Scripted"])
+    lines = text.splitlines()
+    assert lines[0].startswith("| | Method | N | Success | Progress | SPL | PPL | Energy | %Picked |")
+    assert lines[2] == (
+        "| 1 | NoMap | 10 | 40.0 [20.0, 60.0] | 40.0 [20.0, 60.0] | 40.0 [20.0, 60.0] | 40.0 [20.0, 60.0] "
+        "| 0.25 [0.20, 0.30] | 40.0 [20.0, 60.0] |"
+    )
+    assert "2. `longhot evaluate --method scripted --out x` — commit abc1234, CPU: test, 12 s" in text
+    with pytest.raises(ValueError, match="one label"):
+        markdown_table([doc("a", 0.1)], labels=[])
+
+
+def test_read_metrics_names_bad_files(tmp_path):
+    good = tmp_path / "m.json"
+    good.write_text(json.dumps(doc("nomap", 0.5)))
+    assert read_metrics(good)["method"] == "nomap"
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"method": "x"}))
+    with pytest.raises(LongHotError, match="missing"):
+        read_metrics(bad)
+    (tmp_path / "broken.json").write_text("{")
+    with pytest.raises(LongHotError, match="not a readable"):
+        read_metrics(tmp_path / "broken.json")
