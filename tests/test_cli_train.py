@@ -129,3 +129,8 @@ def test_time_limit_stops_with_a_checkpoint(tmp_path, capsys):
     assert not (out / "tensorboard").exists()
     assert json.loads((out / "summary.json").read_text())["finished"] is False
     assert os.path.getsize(out / "progress.csv") > 0
+    # `evaluate --checkpoint` takes the run folder and uses its newest checkpoint.
+    ev = ["evaluate", "--method", "nomap", "--checkpoint", str(out), "--split", "test", "--episodes", "1"]
+    assert main([*ev, "--set", "max_steps=5", "--out", str(tmp_path / "ev")]) == 0
+    doc = json.loads((tmp_path / "ev" / "metrics.json").read_text())
+    assert doc["checkpoint"].endswith("update_00000002") and doc["records"][0]["steps"] == 5

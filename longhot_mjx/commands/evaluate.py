@@ -21,7 +21,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from longhot_mjx.evaluation.methods import METHODS
 
     parser.add_argument("--method", required=True, choices=sorted(METHODS), help="method to evaluate")
-    parser.add_argument("--checkpoint", default=None, help="checkpoint folder (learned methods)")
+    parser.add_argument(
+        "--checkpoint",
+        default=None,
+        help="checkpoint folder, or a run folder for its newest (learned methods)",
+    )
     src = parser.add_mutually_exclusive_group(required=True)
     src.add_argument("--episodes-file", default=None, help="a dataset file written by `longhot generate`")
     src.add_argument("--split", choices=sorted(SPLITS), help="sample episodes of this split on the fly")
@@ -57,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
     from longhot_mjx.evaluation.evaluate import evaluate_episodes, format_table, write_json
     from longhot_mjx.scenes.dataset import load_dataset
     from longhot_mjx.scenes.episodes import sample_episodes
+    from longhot_mjx.training.run import latest_checkpoint
 
     if args.episodes_file:
         episodes = load_dataset(args.episodes_file, validate=True, workers=args.workers)
@@ -80,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         args.method,
         episodes,
         config,
-        checkpoint=args.checkpoint,
+        checkpoint=None if args.checkpoint is None else str(latest_checkpoint(args.checkpoint)),
         batch_size=args.batch,
         seed=args.seed,
         workers=args.workers,

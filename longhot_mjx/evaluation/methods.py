@@ -57,6 +57,9 @@ def checkpoint_policy(kind: str) -> Callable[..., Policy]:
         name = kind.replace("_", "-")
         if checkpoint is None:
             raise CheckpointError(f"method {name!r} needs a checkpoint folder (--checkpoint PATH)")
+        from longhot_mjx.training.run import latest_checkpoint
+
+        checkpoint = str(latest_checkpoint(checkpoint))  # a run folder means its newest checkpoint
         loaded = load_policy(checkpoint, kind)
         trained = loaded.info.env_config
         if trained.num_objects != pool.num_objects:

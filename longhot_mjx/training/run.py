@@ -52,13 +52,14 @@ def list_checkpoints(out: str | os.PathLike) -> list[tuple[int, Path]]:
 
 
 def latest_checkpoint(path: str | os.PathLike) -> Path:
-    """`path` itself if it is a checkpoint folder, else the newest checkpoint of the run folder `path`."""
+    """The newest checkpoint of `path` if it is a run folder (it has ``checkpoints/``), else `path` itself
+    (which `load_policy` then checks as a checkpoint folder)."""
     path = Path(path)
-    if (path / "meta.json").is_file():
+    if (path / "meta.json").exists() or not (path / "checkpoints").is_dir():
         return path
     found = list_checkpoints(path)
     if not found:
-        raise CheckpointError(f"{path}: neither a checkpoint folder nor a run folder with checkpoints")
+        raise CheckpointError(f"{path}: a run folder without any complete checkpoint")
     return found[-1][1]
 
 
