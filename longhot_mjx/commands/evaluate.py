@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import shlex
 from pathlib import Path
 
@@ -18,14 +19,18 @@ HELP = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from longhot_mjx.evaluation.htp import HTP_METHODS
     from longhot_mjx.evaluation.methods import METHODS
 
-    parser.add_argument("--method", required=True, choices=sorted(METHODS), help="method to evaluate")
+    parser.add_argument(
+        "--method", required=True, choices=sorted(METHODS) + sorted(HTP_METHODS), help="method to evaluate"
+    )
     parser.add_argument(
         "--checkpoint",
         default=None,
-        help="checkpoint folder, or a run folder for its newest (learned methods)",
+        help="checkpoint folder, or a run folder for its newest (learned methods; htp-*: object-nav)",
     )
+    parser.add_argument("--closeness", default=None, help="HTP's F_O checkpoint folder (htp-* methods)")
     src = parser.add_mutually_exclusive_group(required=True)
     src.add_argument("--episodes-file", default=None, help="a dataset file written by `longhot generate`")
     src.add_argument("--split", choices=sorted(SPLITS), help="sample episodes of this split on the fly")
@@ -58,7 +63,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from longhot_mjx.env.config import load_env_config
+    from longhot_mjx.errors import ConfigError
     from longhot_mjx.evaluation.evaluate import evaluate_episodes, format_table, write_json
+    from longhot_mjx.evaluation.htp import HTP_METHODS, evaluate_htp_episodes
     from longhot_mjx.scenes.dataset import load_dataset
     from longhot_mjx.scenes.episodes import sample_episodes
     from longhot_mjx.training.run import latest_checkpoint
@@ -81,7 +88,12 @@ def run(args: argparse.Namespace) -> int:
     if args.early_termination:
         overrides.append("early_termination=true")
     config = load_env_config(args.env_config, overrides)
-    doc = evaluate_episodes(
+    evaluate = evaluate_episodes
+    if args.method in HTP_METHODS:
+        evaluate = functools.partial(evaluate_htp_episodes, closeness=args.closeness)
+    elif args.closeness is not None:
+        raise ConfigError(f"--closeness is for the HTP methods, not {args.method!r}")
+    doc = evaluate(
         args.method,
         episodes,
         config,

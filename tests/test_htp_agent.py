@@ -1,0 +1,343 @@
+"""HTP end to end: the agent's control flow on hand-made observations, the batch step's perception, whole
+episodes on the tiny flat, and `longhot evaluate` with the HTP methods."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from envkit import tiny_episode
+from longhot_mjx import cli
+from longhot_mjx.agents.htp.agent import (
+    DELEGATE,
+    ColourObjectNav,
+    HTPAgent,
+    HTPConfig,
+    HTPObservation,
+    estimate_centre,
+)
+from longhot_mjx.agents.htp.controller import CONTAINER, GOAL
+from longhot_mjx.env.config import DROP, FORWARD, PICKUP, TURN_LEFT, TURN_RIGHT, EnvConfig
+from longhot_mjx.env.pool import build_pool
+from longhot_mjx.env.rules import HELD, IN_SCENE
+from longhot_mjx.errors import CheckpointError, ConfigError
+from longhot_mjx.evaluation import htp_step as hs
+from longhot_mjx.evaluation.evaluate import RECORD_KEYS
+from longhot_mjx.evaluation.htp import HTP_METHODS, RunStats, evaluate_htp_pool
+from longhot_mjx.render.camera import LIGHT_AMBIENT, CameraConfig
+from longhot_mjx.scenes import objects
+from longhot_mjx.training.supervised import SamplingConfig, frame_at
+
+ORACLE_COLOUR = "htp-nearest-frontier-oracle-closeness-colour-nav"
+COLOURS = [3, 5]  # the two targets of the hand-made observations
+
+
+# -- the agent on hand-made observations ---------------------------------------------------------------
+
+
+class Sim:
+    """A free world for the agent: blank depth (nothing within range), poses moved by the actions."""
+
+    def __init__(self, agent: HTPAgent):
+        self.agent = agent
+        self.pose = np.zeros(3)
+        self.hand = np.zeros(len(COLOURS) + 1)
+        self.goal = np.zeros(len(COLOURS))
+
+    def obs(self, seen: dict[int, float] | None = None) -> HTPObservation:
+        score = np.zeros(10, np.float32)
+        for obj, value in (seen or {}).items():
+            score[obj] = value
+        return HTPObservation(
+            depth=np.full((16, 16), 5.0, np.float32),
+            odometry=self.pose.copy(),
+            hand=self.hand.copy(),
+            goal_state=self.goal.copy(),
+            closeness=score,
+        )
+
+    def step(self, seen: dict[int, float] | None = None):
+        d = self.agent.step(self.obs(seen))
+        a = d.action
+        if a == FORWARD:
+            self.pose[:2] += 0.25 * np.array([math.cos(self.pose[2]), math.sin(self.pose[2])])
+        elif a in (TURN_LEFT, TURN_RIGHT):
+            yaw = self.pose[2] + math.radians(30 if a == TURN_LEFT else -30)
+            self.pose[2] = (yaw + math.pi) % (2 * math.pi) - math.pi
+        return d
+
+
+def make_sim(**config) -> Sim:
+    agent = HTPAgent(HTPConfig(**config))
+    agent.reset(COLOURS)
+    return Sim(agent)
+
+
+def test_pick_drop_retries_gives_up_after_t_p_and_excludes_until_seen_again():
+    sim = make_sim(pick_drop_steps=5, max_failed_pickups=100, retry_gap=2)
+    red = COLOURS[0]
+    seen = {red: 0.72}
+    actions, resets = [], []
+    for _ in range(9):
+        d = sim.step(seen)
+        actions.append(d.action)
+        resets.append(d.nav_reset)
+        if d.action == DELEGATE:
+            assert d.nav_target == red and d.info["high_level"].target == red
+    # In range at once; each failed PICKUP is followed by `retry_gap` object-nav steps; the first one of
+    # the hand-over starts the policy afresh.
+    assert actions[:7] == [PICKUP, DELEGATE, DELEGATE, PICKUP, DELEGATE, DELEGATE, PICKUP]
+    assert resets[:7] == [False, True, False, False, False, False, False]
+    assert actions[7] == DELEGATE and actions[8] != DELEGATE  # the 6th object-nav step would exceed T_p
+    assert sim.agent.excluded[red] and sim.agent.pick is None
+    # Turned away (another node-direction) the stored 0.72 stays, but the object counts as undiscovered.
+    sim.pose[2] = math.pi / 2
+    d = sim.step({red: 0.3})
+    assert d.info["high_level"].kind == "explore" and sim.agent.best_closeness()[red] == pytest.approx(0.72)
+    d = sim.step({red: 0.75})  # a new view above F_O^th brings it back
+    assert not sim.agent.excluded[red] and d.info["high_level"].target == red and d.action == PICKUP
+
+
+def test_successful_pickup_then_the_next_sub_task_interrupts():
+    sim = make_sim()
+    red, blue = COLOURS
+    assert sim.step({red: 0.9}).action == PICKUP
+    sim.hand[0] = 1  # picked
+    d = sim.step({red: 0.0, blue: 0.6})
+    assert d.info["high_level"].kind == "explore" and sim.agent.pick is None
+    assert sim.agent.pending is None and sim.agent.excluded.sum() == 0
+
+
+def test_drop_at_goal_delivers_and_a_failed_drop_recollects():
+    sim = make_sim()
+    sim.hand[:] = [1, 1, 0]  # two targets: hands full
+    assert sim.step({GOAL: 0.8}).action == DROP
+    sim.hand[:] = 0
+    sim.goal[:] = [1, 1]
+    assert sim.step().action != PICKUP  # all delivered: nothing to recollect
+
+    sim = make_sim()
+    sim.hand[:] = [1, 0, 1]  # a target and the container, the other target delivered
+    sim.goal[:] = [0, 1]
+    assert sim.step({GOAL: 0.8}).action == DROP
+    sim.hand[:] = 0
+    sim.goal[:] = [1, 1]
+    assert sim.step().action != PICKUP  # done
+
+    sim = make_sim()
+    sim.hand[:] = [1, 1, 0]
+    assert sim.step({GOAL: 0.8}).action == DROP
+    sim.hand[:] = 0  # dropped, nothing delivered: the goal was not in reach
+    assert sim.step().action == PICKUP and sim.agent.excluded[GOAL]
+    sim.hand[0] = 1
+    assert sim.step().action == PICKUP
+    sim.hand[1] = 1
+    assert sim.step().action != PICKUP
+
+
+def test_hands_empty_and_the_container_seen_picks_the_container_first():
+    sim = make_sim()
+    d = sim.step({CONTAINER: 0.8, COLOURS[0]: 0.9})
+    assert d.info["high_level"].target == CONTAINER and d.action == PICKUP
+
+
+def test_bad_observations_and_configs_raise():
+    agent = HTPAgent()
+    with pytest.raises(ValueError, match="before reset"):
+        agent.step(Sim(agent).obs())
+    agent.reset(COLOURS)
+    bad = HTPObservation(np.zeros((8, 8)), np.zeros(3), np.zeros(2), np.zeros(2), np.zeros(10))
+    with pytest.raises(ValueError, match="hand"):
+        agent.step(bad)
+    with pytest.raises(ValueError, match="repeat"):
+        agent.reset([1, 1])
+    with pytest.raises(ValueError, match="closeness_threshold"):
+        HTPConfig(closeness_threshold=1.5)
+    with pytest.raises(ValueError, match="pick_drop_steps"):
+        HTPConfig(pick_drop_steps=0)
+
+
+def test_estimate_centre_pushes_the_visible_surface_one_radius_back():
+    # 2 m ahead of an agent at (1, 1) facing +y: the centre lies 2.2 m ahead.
+    np.testing.assert_allclose(estimate_centre(np.array([1.0, 1.0, math.pi / 2]), 2.0, 0.0), [1.0, 3.2])
+    # Straight to the right at 1 m of an agent facing +x: the right is -y.
+    np.testing.assert_allclose(estimate_centre(np.zeros(3), 0.0, 1.0), [0.0, -1.2], atol=1e-12)
+
+
+# -- the batch step's perception -------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    ep = tiny_episode()
+    return ep, build_pool([ep])
+
+
+def test_colour_classes_hand_made_pixels():
+    rgb = np.zeros((1, 4, 3), np.uint8)
+    for j, (colour, shade) in enumerate(
+        [(objects.TARGET_RGB[2], 1.0), (objects.GOAL_RGB, LIGHT_AMBIENT), (objects.WALL_RGB, 0.8)]
+    ):
+        rgb[0, j] = np.round(255 * np.asarray(colour) * shade)
+    rgb[0, 3] = (255, 0, 255)  # no base colour
+    np.testing.assert_array_equal(np.asarray(hs.colour_classes(jnp.asarray(rgb))), [[2, 9, 12, -1]])
+
+
+def test_oracle_frame_is_frame_at_and_follows_moved_objects(tiny):
+    ep, pool = tiny
+    spec = hs.StepSpec(env=EnvConfig(num_objects=3, collision="analytic"), detections=True)
+    env = spec.transport(pool)
+    # Targets 0 and 1 stand 1.1 m away at -27 and +27 degrees; target 1 is held.
+    world = env.reset_to(0).pipeline_state.replace(pose=jnp.array([1.0, 1.5, 0.0], jnp.float32))
+    world = world.replace(target_status=jnp.array([IN_SCENE, HELD, IN_SCENE], jnp.int32))
+    moved = world.replace(target_pos=world.target_pos.at[0].set(jnp.array([2.0, 1.5])))
+    hidden = jnp.array([False, True, False, False])
+
+    @jax.jit
+    def frames(world, moved):
+        rgb, depth, labels = hs.oracle_frame(pool, world, spec)
+        ref = frame_at(pool, 0, world.pose, hidden, spec.camera, SamplingConfig())
+        env_rgb = hs.render_frame(pool, world, spec)[0]  # the transport env's frame (held target hidden)
+        det = hs.colour_detections(rgb, depth, spec.camera)
+        return rgb, labels, ref.rgb, ref.labels, env_rgb, det, hs.oracle_frame(pool, moved, spec)[2]
+
+    rgb, lab, ref_rgb, ref_labels, env_rgb, det, lab_moved = jax.device_get(frames(world, moved))
+    np.testing.assert_array_equal(lab, ref_labels)
+    np.testing.assert_array_equal(rgb, ref_rgb)
+    np.testing.assert_array_equal(rgb, env_rgb)
+    assert lab[ep.target_colors[0]] == pytest.approx(1 - math.hypot(1.0, 0.5) / 5, abs=1e-5)
+    assert lab[ep.target_colors[1]] == 0.0  # held
+    # Target 0 put down 1 m straight ahead: its label follows it.
+    assert lab_moved[ep.target_colors[0]] == pytest.approx(0.8, abs=1e-5)
+    # Colour detections see the same objects as the labels, and where they are.
+    np.testing.assert_array_equal(det[:, 0] > 0, lab > 0)
+    k = ep.target_colors[0]
+    centre = estimate_centre(np.asarray(world.pose, np.float64), det[k, 1], det[k, 2])
+    assert np.hypot(*(centre - np.asarray(ep.targets[0]))) < 0.1
+
+
+# -- whole episodes ----------------------------------------------------------------------------------------
+
+
+def test_one_tiny_episode_delivers_everything_with_oracle_closeness_and_colour_nav(tiny):
+    ep, pool = tiny
+    config = EnvConfig(num_objects=3, collision="analytic")
+    stats = RunStats()
+    t0 = time.perf_counter()
+    records = evaluate_htp_pool(ORACLE_COLOUR, pool, config, batch_size=1, stats=stats)
+    seconds = time.perf_counter() - t0
+    (rec,) = records
+    assert rec["success"] == 1.0 and rec["progress"] == 1.0 and rec["picked"] == 1.0 and rec["energy"] == 0.0
+    assert set(rec) == {"episode_id", "scene_id", "g_ref", *RECORD_KEYS}
+    assert rec["steps"] == stats.agent_steps and rec["steps"] < 600
+    print(f"tiny HTP episode: {rec['steps']:.0f} steps, {seconds:.1f} s including compilation")
+    assert seconds < 40
+
+
+def test_records_do_not_depend_on_batch_or_groups(tiny):
+    ep, _ = tiny
+    eps = [tiny_episode(episode_id=f"tiny-{i}", start_yaw=0.5 * i) for i in range(3)]
+    pool = build_pool(eps)
+    config = EnvConfig(num_objects=3, collision="analytic", max_steps=120)
+    a = evaluate_htp_pool(ORACLE_COLOUR, pool, config, batch_size=2, groups=2)  # two groups of one slot
+    b = evaluate_htp_pool(ORACLE_COLOUR, pool, config, batch_size=1, groups=1)  # one slot, refilled
+    assert a == b and [r["episode_id"] for r in a] == ["tiny-0", "tiny-1", "tiny-2"]
+    assert all(r["steps"] <= 120 for r in a)
+
+
+def test_checkpoint_variants_run_and_missing_checkpoints_raise(tiny, tmp_path):
+    from longhot_mjx.agents.htp.closeness import ClosenessConfig, init_closeness, save_closeness
+    from longhot_mjx.agents.networks import NetworkConfig, random_params
+    from longhot_mjx.env.objectnav import ObjectNavConfig
+    from longhot_mjx.training.checkpoint import save_checkpoint
+    from longhot_mjx.training.ppo import TrainConfig, make_optimizer
+
+    _, pool = tiny
+    config = EnvConfig(num_objects=3, collision="analytic", max_steps=40)
+    net = NetworkConfig(hidden_size=8, visual_features=8, state_features=8, action_embedding=8)
+    nav_env = ObjectNavConfig()
+    train = TrainConfig(agent="objectnav", network=net, num_envs=4, num_steps=8, total_env_steps=320)
+    params = random_params("objectnav", net, nav_env, seed=0)
+    nav = save_checkpoint(tmp_path / "nav", params, make_optimizer(train).init(params), 1, train, nav_env)
+    fo = ClosenessConfig(features=8)
+    close = save_closeness(tmp_path / "fo", init_closeness(fo, jax.random.PRNGKey(0)), fo, 1)
+    stats = RunStats()
+    recs = evaluate_htp_pool(
+        "htp-nearest-frontier", pool, config, checkpoint=str(nav), closeness=str(close), stats=stats
+    )
+    assert len(recs) == 1 and recs[0]["steps"] == 40 and stats.agent_steps == 40
+    with pytest.raises(CheckpointError, match="--checkpoint"):
+        evaluate_htp_pool("htp-nearest-frontier-oracle-closeness", pool, config)
+    with pytest.raises(CheckpointError, match="--closeness"):
+        evaluate_htp_pool("htp-nearest-frontier-colour-nav", pool, config)
+    with pytest.raises(ConfigError, match="takes no --checkpoint"):
+        evaluate_htp_pool(ORACLE_COLOUR, pool, config, checkpoint=str(nav))
+    fo48 = ClosenessConfig(resolution=48, features=8)
+    with pytest.raises(CheckpointError, match="48x48"):
+        evaluate_htp_pool(
+            "htp-nearest-frontier-colour-nav",
+            pool,
+            config,
+            closeness=str(
+                save_closeness(tmp_path / "fo48", init_closeness(fo48, jax.random.PRNGKey(0)), fo48, 1)
+            ),
+        )
+
+
+def test_delegated_steps_execute_the_object_nav_policy(tiny, tmp_path):
+    """The batch step replaces DELEGATE by the network's action, from a fresh GRU state on a hand-over."""
+    from longhot_mjx.agents.networks import NetworkConfig, make_network, random_params
+    from longhot_mjx.env.objectnav import ObjectNavConfig
+
+    _, pool = tiny
+    net = NetworkConfig(hidden_size=8, visual_features=8, state_features=8, action_embedding=8)
+    params = random_params("objectnav", net, ObjectNavConfig(), seed=1)
+    spec = hs.StepSpec(env=EnvConfig(num_objects=3, collision="analytic"), nav=make_network("objectnav", net))
+    p = {"nav": params}
+    idx = jnp.zeros(2, jnp.int32)
+    batch, _ = hs.init_batch(spec, pool, p, idx, jnp.array([0, 1], jnp.int32))
+    key = jax.random.PRNGKey(3)
+    f = jnp.zeros(2, bool)
+    z = jnp.zeros(2, jnp.int32)
+    acts = jnp.array([DELEGATE, TURN_LEFT], jnp.int32)
+    new, out = hs.step_batch(spec, pool, p, batch, acts, jnp.array([2, 2]), jnp.ones(2, bool), f, z, z, key)
+    executed = np.asarray(out["executed"])
+    assert 0 <= executed[0] < 3 and executed[1] == TURN_LEFT
+    assert np.abs(np.asarray(new.nav_carry[0])).sum() > 0 and np.abs(np.asarray(new.nav_carry[1])).sum() == 0
+    again = hs.step_batch(spec, pool, p, batch, acts, jnp.array([2, 2]), jnp.ones(2, bool), f, z, z, key)[1]
+    assert int(again["executed"][0]) == executed[0]  # same key, same episode index and step: same action
+
+
+def test_evaluate_command_runs_htp_and_is_deterministic(tmp_path, capsys):
+    argv = ["evaluate", "--method", ORACLE_COLOUR, "--split", "test", "--episodes", "2", "--workers", "1"]
+    argv += ["--set", "max_steps=60", "--set", "collision=analytic", "--batch", "2"]
+    assert cli.main([*argv, "--out", str(tmp_path / "a")]) == 0
+    assert cli.main([*argv, "--out", str(tmp_path / "b")]) == 0
+    a = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    b = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert a["records"] == b["records"] and len(a["records"]) == 2 and a["method"] == ORACLE_COLOUR
+    assert all(r["steps"] == 60 for r in a["records"]) and a["htp"]["agent_steps"] == 120
+    assert a["htp"]["closeness"].startswith("oracle") and "success" in a and a["commit"]
+    assert "Success" in capsys.readouterr().out
+    assert set(HTP_METHODS) >= {"htp-nearest-frontier", ORACLE_COLOUR}
+    assert cli.main([*argv, "--video", "1", "--out", str(tmp_path / "c")]) == 2
+    assert "not available for HTP" in capsys.readouterr().err
+
+
+def test_colour_nav_needs_detections():
+    nav = ColourObjectNav()
+    agent = HTPAgent(object_nav=nav)
+    agent.reset(COLOURS)
+    with pytest.raises(ValueError, match="detections"):
+        nav.act(agent, Sim(agent).obs(), COLOURS[0])
+
+
+def test_camera_of_the_spec_is_the_envs():
+    spec = hs.StepSpec(env=EnvConfig(resolution=32, max_depth=4.0))
+    assert spec.camera == CameraConfig(height_px=32, width_px=32, max_depth=4.0)
