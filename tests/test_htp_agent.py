@@ -227,7 +227,8 @@ def test_oracle_frame_is_frame_at_and_follows_moved_objects(tiny):
 
 def test_one_tiny_episode_delivers_everything_with_oracle_closeness_and_colour_nav(tiny):
     ep, pool = tiny
-    config = EnvConfig(num_objects=3, collision="analytic")
+    # Early termination on: a PICKUP with nothing in range would end the episode; HTP makes none.
+    config = EnvConfig(num_objects=3, collision="analytic", early_termination=True)
     stats = RunStats()
     t0 = time.perf_counter()
     records = evaluate_htp_pool(ORACLE_COLOUR, pool, config, batch_size=1, stats=stats)
@@ -240,15 +241,16 @@ def test_one_tiny_episode_delivers_everything_with_oracle_closeness_and_colour_n
     assert seconds < 40
 
 
-def test_records_do_not_depend_on_batch_or_groups(tiny):
+def test_records_do_not_depend_on_batch_groups_or_processes(tiny):
     ep, _ = tiny
     eps = [tiny_episode(episode_id=f"tiny-{i}", start_yaw=0.5 * i) for i in range(3)]
     pool = build_pool(eps)
-    config = EnvConfig(num_objects=3, collision="analytic", max_steps=120)
+    config = EnvConfig(num_objects=3, collision="analytic", max_steps=60)
     a = evaluate_htp_pool(ORACLE_COLOUR, pool, config, batch_size=2, groups=2)  # two groups of one slot
     b = evaluate_htp_pool(ORACLE_COLOUR, pool, config, batch_size=1, groups=1)  # one slot, refilled
-    assert a == b and [r["episode_id"] for r in a] == ["tiny-0", "tiny-1", "tiny-2"]
-    assert all(r["steps"] <= 120 for r in a)
+    c = evaluate_htp_pool(ORACLE_COLOUR, pool, config, batch_size=2, groups=2, processes=1)
+    assert a == b == c and [r["episode_id"] for r in a] == ["tiny-0", "tiny-1", "tiny-2"]
+    assert all(r["steps"] <= 60 for r in a)
 
 
 def test_checkpoint_variants_run_and_missing_checkpoints_raise(tiny, tmp_path):
@@ -316,7 +318,7 @@ def test_delegated_steps_execute_the_object_nav_policy(tiny, tmp_path):
 
 def test_evaluate_command_runs_htp_and_is_deterministic(tmp_path, capsys):
     argv = ["evaluate", "--method", ORACLE_COLOUR, "--split", "test", "--episodes", "2", "--workers", "1"]
-    argv += ["--set", "max_steps=60", "--set", "collision=analytic", "--batch", "2"]
+    argv += ["--set", "max_steps=60", "--set", "collision=analytic", "--batch", "2", "--early-termination"]
     assert cli.main([*argv, "--out", str(tmp_path / "a")]) == 0
     assert cli.main([*argv, "--out", str(tmp_path / "b")]) == 0
     a = json.loads((tmp_path / "a" / "metrics.json").read_text())
@@ -324,6 +326,7 @@ def test_evaluate_command_runs_htp_and_is_deterministic(tmp_path, capsys):
     assert a["records"] == b["records"] and len(a["records"]) == 2 and a["method"] == ORACLE_COLOUR
     assert all(r["steps"] == 60 for r in a["records"]) and a["htp"]["agent_steps"] == 120
     assert a["htp"]["closeness"].startswith("oracle") and "success" in a and a["commit"]
+    assert a["env_config"]["early_termination"] and a["env_config"]["max_steps"] == 60
     assert "Success" in capsys.readouterr().out
     assert set(HTP_METHODS) >= {"htp-nearest-frontier", ORACLE_COLOUR}
     assert cli.main([*argv, "--video", "1", "--out", str(tmp_path / "c")]) == 2

@@ -14,8 +14,12 @@ The loop (`evaluate_htp_pool`): the B slots run episodes of the pool in order; a
 records it and starts the next episode in the same device call (continuous batching), a slot with no
 episode left stays frozen and is skipped. The slots form `groups` groups stepped in turn: while the device
 computes one group's step (JAX dispatches it asynchronously), the host runs the other group's agents, so
-device and host work overlap. Records are those of `evaluation.evaluate` (same keys, same metrics, in
-pool order) and depend only on the episode, the method, its checkpoints and the seed, not on B or groups.
+device and host work overlap. Optionally (`processes`), worker processes step a share of the agents
+beside the main one; on this project's 2-core CPU that did not pay off (16 worlds, 2 groups, first 300
+steps of default test episodes: 324 agent-steps/s with the agents in one process, 299 with one worker
+beside it: the second core is busy with the device step), but it may where the device is a GPU and the
+host has many cores. Records are those of `evaluation.evaluate` (same keys, same metrics, in pool order)
+and depend only on the episode, the method, its checkpoints and the seed, not on B, groups or processes.
 """
 
 from __future__ import annotations
@@ -171,6 +175,104 @@ def _observation(out: dict[str, np.ndarray], j: int) -> HTPObservation:
     )
 
 
+_OBS_KEYS = ("depth", "odometry", "hand", "goal_state", "closeness", "collided", "detections")
+
+
+def _make_agent(htp_config: HTPConfig, colour_nav: bool) -> HTPAgent:
+    return HTPAgent(htp_config, ColourObjectNav(htp_config.min_detection_pixels) if colour_nav else None)
+
+
+class _Agents:
+    """The agents of some slots, stepped in this process: `submit` steps them, `collect` returns decisions."""
+
+    def __init__(self, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool):
+        self.agents = {int(s): _make_agent(htp_config, colour_nav) for s in slots}
+        self._done: list[tuple[int, int, bool]] = []
+
+    def reset(self, slot: int, colours: np.ndarray) -> None:
+        self.agents[int(slot)].reset(colours)
+
+    def submit(self, slots: Sequence[int], obs: dict[str, np.ndarray]) -> None:
+        self._done = _step_agents(self.agents, slots, obs)
+
+    def collect(self) -> list[tuple[int, int, bool]]:
+        return self._done
+
+    def close(self) -> None:
+        pass
+
+
+def _step_agents(agents: dict[int, HTPAgent], slots: Sequence[int], obs: dict[str, np.ndarray]):
+    out = []
+    for j, s in enumerate(slots):
+        d = agents[int(s)].step(_observation(obs, j))
+        out.append((d.action, d.nav_target, d.nav_reset))
+    return out
+
+
+def _agent_process(conn, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool) -> None:
+    """A worker process holding the agents of `slots` (see `_ProcessAgents`)."""
+    import traceback
+
+    agents = _Agents(slots, htp_config, colour_nav)
+    conn.send(("ready", None))
+    while True:
+        msg = conn.recv()
+        if msg is None:
+            return
+        resets, step_slots, obs = msg
+        try:
+            for slot, colours in resets:
+                agents.reset(slot, colours)
+            agents.submit(step_slots, obs)
+            conn.send(("ok", agents.collect()))
+        except Exception:  # report to the parent, which raises
+            conn.send(("error", traceback.format_exc()))
+
+
+class _ProcessAgents:
+    """The agents of some slots in a worker process (spawned: the parent runs JAX's threads)."""
+
+    def __init__(self, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool):
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(
+            target=_agent_process, args=(child, list(map(int, slots)), htp_config, colour_nav), daemon=True
+        )
+        self._proc.start()
+        self._resets: list[tuple[int, np.ndarray]] = []
+
+    def wait_ready(self) -> None:
+        """Block until the worker has imported its modules and built its agents."""
+        status, _ = self._conn.recv()
+        if status != "ready":
+            raise RuntimeError("an HTP agent process did not start")
+
+    def reset(self, slot: int, colours: np.ndarray) -> None:
+        self._resets.append((int(slot), np.asarray(colours)))
+
+    def submit(self, slots: Sequence[int], obs: dict[str, np.ndarray]) -> None:
+        self._conn.send((self._resets, list(map(int, slots)), obs))
+        self._resets = []
+
+    def collect(self) -> list[tuple[int, int, bool]]:
+        status, value = self._conn.recv()
+        if status != "ok":
+            raise RuntimeError(f"an HTP agent process failed:\n{value}")
+        return value
+
+    def close(self) -> None:
+        try:
+            self._conn.send(None)
+        except (BrokenPipeError, OSError):
+            pass
+        self._proc.join(timeout=5)
+        if self._proc.is_alive():
+            self._proc.terminate()
+
+
 @dataclasses.dataclass
 class _Group:
     """One group of slots: its pool episodes, device batch and pending outputs."""
@@ -211,6 +313,7 @@ def evaluate_htp_pool(
     htp_config: HTPConfig | None = None,
     setup: HTPSetup | None = None,
     stats: RunStats | None = None,
+    processes: int = 0,
 ) -> list[dict[str, Any]]:
     """Per-episode records (as `evaluation.evaluate.evaluate_pool`'s) of HTP method `method` on `pool`.
 
@@ -218,6 +321,8 @@ def evaluate_htp_pool(
       batch_size: worlds stepped at once (slots). groups: slot groups stepped in turn (see module doc).
       setup: an already loaded `make_setup` result (else loaded from `checkpoint` / `closeness`).
       stats: filled with the run's counts and timings if given.
+      processes: worker processes that step a share of the agents beside this one (slot ``s`` goes to
+        process ``s % (processes + 1)``, 0 being this one); the records do not depend on it.
     """
     if pool.num_objects != config.num_objects:
         raise ConfigError(
@@ -231,14 +336,28 @@ def evaluate_htp_pool(
     colour_nav = setup.method.colour_nav
     n = pool.size
     b = min(batch_size, n)
-    agents = [
-        HTPAgent(htp_config, ColourObjectNav(htp_config.min_detection_pixels) if colour_nav else None)
-        for _ in range(b)
-    ]
+    if processes < 0:
+        raise ConfigError(f"processes must be >= 0, got {processes}")
+    owners = processes + 1
+    hosts: list[_Agents | _ProcessAgents] = [_Agents(range(0, b, owners), htp_config, colour_nav)]
+    try:
+        workers = [_ProcessAgents(range(w, b, owners), htp_config, colour_nav) for w in range(1, owners)]
+        hosts += workers
+        for w in workers:
+            w.wait_ready()
+        return _run(pool, spec, params, hosts, b, groups, seed, stats if stats is not None else RunStats())
+    finally:
+        for h in hosts:
+            h.close()
+
+
+def _run(pool, spec, params, hosts, b: int, groups: int, seed: int, stats: RunStats) -> list[dict[str, Any]]:
+    """The loop of `evaluate_htp_pool` over `hosts` (agents of slot ``s`` in ``hosts[s % len(hosts)]``)."""
+    owners = len(hosts)
+    n = pool.size
     colours = np.asarray(pool.target_color)
     g_ref = np.asarray(pool.g_ref)
     key = jax.random.PRNGKey(seed)
-    stats = stats if stats is not None else RunStats()
     t_start = time.perf_counter()
 
     parts = [p for p in np.array_split(np.arange(b), min(groups, b)) if len(p)]
@@ -247,7 +366,7 @@ def evaluate_htp_pool(
         idx = jnp.asarray(g.slots, jnp.int32)
         g.batch, g.out = init_batch(spec, pool, params, idx, idx)
         for s in g.slots:
-            agents[s].reset(colours[s])
+            hosts[s % owners].reset(s, colours[s])
     next_episode = b
     records: dict[int, dict[str, Any]] = {}
 
@@ -265,6 +384,7 @@ def evaluate_htp_pool(
             nav_reset = np.zeros(m, bool)
             reset = np.zeros(m, bool)
             reset_ep = np.zeros(m, np.int32)
+            jobs: list[list[int]] = [[] for _ in hosts]  # rows of `out` each host steps
             for j, s in enumerate(g.slots):
                 e = int(g.episode[j])
                 if e < 0:
@@ -277,20 +397,24 @@ def evaluate_htp_pool(
                     if next_episode < n:
                         g.episode[j] = next_episode
                         reset[j], reset_ep[j] = True, next_episode
-                        agents[s].reset(colours[next_episode])
+                        hosts[s % owners].reset(s, colours[next_episode])
                         next_episode += 1
                     else:
                         g.episode[j] = -1
                     continue
-                decision = agents[s].step(_observation(out, j))
-                if decision.action == DELEGATE and spec.nav is None:
-                    raise ConfigError(
-                        "an agent delegated to object-nav but the method has no object-nav network"
-                    )
-                actions[j] = decision.action
-                nav_target[j] = max(decision.nav_target, 0)
-                nav_reset[j] = decision.nav_reset
-                stats.agent_steps += 1
+                jobs[s % owners].append(j)
+            for w in (*range(1, owners), 0):  # the workers first: this process steps its share meanwhile
+                rows = np.asarray(jobs[w], np.int64)
+                obs = {k: out[k][rows] for k in _OBS_KEYS if k in out}
+                hosts[w].submit(g.slots[rows], obs)
+            for w in range(owners):
+                for j, (action, target, fresh) in zip(jobs[w], hosts[w].collect(), strict=True):
+                    if action == DELEGATE and spec.nav is None:
+                        raise ConfigError(
+                            "an agent delegated to object-nav but the method has no object-nav network"
+                        )
+                    actions[j], nav_target[j], nav_reset[j] = action, max(target, 0), fresh
+                    stats.agent_steps += 1
             stats.host_seconds += time.perf_counter() - t0
             if not (g.episode >= 0).any():
                 continue
@@ -325,6 +449,7 @@ def evaluate_htp_episodes(
     seed: int = 0,
     workers: int = 1,
     groups: int = 2,
+    processes: int = 0,
     htp_config: HTPConfig | None = None,
     source: dict[str, Any] | None = None,
     videos: int = 0,
@@ -349,6 +474,7 @@ def evaluate_htp_episodes(
         htp_config=htp_config,
         setup=setup,
         stats=stats,
+        processes=processes,
     )
     doc = summarize(
         method, records, config, checkpoint=checkpoint, source=source, seconds=time.perf_counter() - t0
@@ -360,6 +486,7 @@ def evaluate_htp_episodes(
         "agent_steps_per_second": round(stats.agent_steps_per_second, 1),
         "batch": min(batch_size, pool.size),
         "groups": groups,
+        "processes": processes,
     }
     return doc
 

@@ -14,12 +14,18 @@
    * **Explore** (NearestFrontier): frontiers of the explored map with their parent node-directions
      (`frontiers.FrontierTracker`); among the node-directions' representative frontiers the one with the
      shortest geodesic path (`frontiers.NearestFrontier`) is the goal of the A* controller
-     (`astar.PointNavController`), re-chosen every step. At a reached frontier the agent looks around
-     (``look_around_steps`` turns) before the frontier point is given up; an unreachable one is given up
-     at once. When no frontier is left (a case the paper leaves open) the agent *revisits*: it runs the
-     pick-drop module for the still-needed object with the highest stored closeness, however low, since
-     an object seen from farther than 1.5 m is never "discovered" (closeness > F_O^th); with nothing seen
-     at all it turns in place.
+     (`astar.PointNavController`). The paper re-chooses it every step; here frontiers are detected and
+     scored every ``frontier_every`` (4) exploration steps, and at once when the goal stops bordering
+     unknown cells (nearest-frontier choices rarely change in between, and the geodesic scoring is the
+     agent's costliest part). At a reached frontier the agent looks around (``look_around_steps`` turns)
+     before the frontier point is given up; an unreachable one is given up at once.
+   * **Exhausted exploration** (cases the paper leaves open): an object seen only from farther than
+     1.5 m is never "discovered" (closeness > F_O^th), so with no frontier left the agent *revisits*: it
+     runs the pick-drop module for the still-needed object with the highest stored closeness, however
+     low. With nothing to revisit it *sweeps*: it goes to the reachable place nearest by path that lies
+     farther than ``sweep_radius`` (3 m) from every graph node (where it never stood, so objects may hide
+     there unseen within the 5 m of closeness) and looks around there. With nothing left at all it
+     forgets its exclusions and turns in place.
    * **Pickup[o] / Drop** (the pick-drop module): A* to the node of the node-direction with the highest
      stored closeness for ``o`` (the goal for Drop), turn to face that direction, then hand over to the
      object-nav policy targeting ``o``. PICKUP (DROP for the goal) is emitted as soon as the *current*
@@ -165,6 +171,8 @@ class HTPConfig:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.forward_step <= 0 or self.blacklist_radius < 0 or self.frontier_search_radius <= 0:
             raise ValueError("need forward_step > 0, frontier_search_radius > 0 and blacklist_radius >= 0")
+        if self.sweep_radius is not None and not self.sweep_radius > 0:
+            raise ValueError(f"sweep_radius must be positive (or None), got {self.sweep_radius}")
         if self.min_detection_pixels < 1:
             raise ValueError(f"min_detection_pixels must be >= 1, got {self.min_detection_pixels}")
 
