@@ -43,3 +43,16 @@ def test_read_metrics_names_bad_files(tmp_path):
     (tmp_path / "broken.json").write_text("{")
     with pytest.raises(LongHotError, match="not a readable"):
         read_metrics(tmp_path / "broken.json")
+
+
+def test_report_entry_point_writes_the_file(tmp_path, capsys):
+    from longhot_mjx.evaluation.report import main
+
+    m = tmp_path / "m.json"
+    m.write_text(json.dumps(doc("nomap", 0.5)))
+    out = tmp_path / "t.md"
+    assert main(["--out", str(out), "--title", "Standard", "--intro", "Why.", f"NoMap={m}"]) == 0
+    text = out.read_text()
+    assert text.startswith("# Standard\n\nWhy.\n\n| | Method |") and "| 1 | NoMap | 10 |" in text
+    assert main(["--out", str(out), "--title", "x", "nolabel"]) == 2
+    assert "LABEL=METRICS_JSON" in capsys.readouterr().err

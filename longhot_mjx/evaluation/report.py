@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -64,3 +65,51 @@ def markdown_table(docs: Sequence[dict[str, Any]], labels: Sequence[str] | None 
         cmd = d.get("command") or "(command not recorded)"
         notes.append(f"{i + 1}. `{cmd}` — commit {d.get('commit', '?')}, {d.get('device', '?')}{secs}{ck}")
     return "\n".join([head, rule, *rows, "", *notes]) + "\n"
+
+
+def write_report(path: str | os.PathLike, title: str, intro: str, entries: Sequence[tuple[str, str]]) -> Path:
+    """Write a markdown file: `title`, `intro`, then the table of (label, metrics.json path) entries."""
+    docs = [read_metrics(p) for _, p in entries]
+    text = f"# {title}\n\n{intro.strip()}\n\n" + markdown_table(docs, [label for label, _ in entries])
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m longhot_mjx.evaluation.report --out FILE --title T [--intro TEXT] LABEL=METRICS ...``"""
+    import argparse
+    import sys
+
+    ap = argparse.ArgumentParser(prog="python -m longhot_mjx.evaluation.report", description=__doc__)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--title", required=True)
+    ap.add_argument("--intro", default="")
+    ap.add_argument("entries", nargs="+", metavar="LABEL=METRICS_JSON")
+    args = ap.parse_args(argv)
+    entries = []
+    for e in args.entries:
+        label, sep, path = e.partition("=")
+        if not sep or not label or not path:
+            print(f"report: error: {e!r} is not LABEL=METRICS_JSON", file=sys.stderr)
+            return 2
+        entries.append((label, path))
+    try:
+        out = write_report(args.out, args.title, args.intro, entries)
+    except LongHotError as err:
+        print(f"report: error: {err}", file=sys.stderr)
+        return 2
+    print(out.read_text(), end="")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
