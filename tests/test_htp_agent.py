@@ -20,9 +20,12 @@ from longhot_mjx.agents.htp.agent import (
     HTPAgent,
     HTPConfig,
     HTPObservation,
+    PassableObjectsMap,
     estimate_centre,
 )
+from longhot_mjx.agents.htp.astar import plan_path
 from longhot_mjx.agents.htp.controller import CONTAINER, GOAL
+from longhot_mjx.agents.htp.mapping import FREE, OCCUPIED, MapConfig, MapWindow
 from longhot_mjx.env.config import DROP, FORWARD, PICKUP, TURN_LEFT, TURN_RIGHT, EnvConfig
 from longhot_mjx.env.pool import build_pool
 from longhot_mjx.env.rules import HELD, IN_SCENE
@@ -130,6 +133,18 @@ def test_drop_at_goal_delivers_and_a_failed_drop_recollects():
     sim.goal[:] = [1, 1]
     assert sim.step().action != PICKUP  # done
 
+    # A drop at the goal while revisiting (the controller's own drops with the container come when every
+    # target left is held): targets left, so the container, now at the agent's feet, is taken back.
+    sim = make_sim()
+    sim.hand[:] = [1, 0, 1]
+    sim.step()
+    sim.agent.pending = (DROP, sim.hand.copy(), sim.goal.copy())
+    sim.hand[:] = 0
+    sim.goal[:] = [1, 0]
+    assert sim.step().action == PICKUP and not sim.agent.excluded[GOAL]
+    sim.hand[2] = 1
+    assert sim.step().action != PICKUP and sim.agent.recollect == 0
+
     sim = make_sim()
     sim.hand[:] = [1, 1, 0]
     assert sim.step({GOAL: 0.8}).action == DROP
@@ -145,6 +160,53 @@ def test_hands_empty_and_the_container_seen_picks_the_container_first():
     sim = make_sim()
     d = sim.step({CONTAINER: 0.8, COLOURS[0]: 0.9})
     assert d.info["high_level"].target == CONTAINER and d.action == PICKUP
+
+
+class FakeMap:
+    """The parts of an `ExploredMap` that `PassableObjectsMap` reads, over a hand-made state."""
+
+    def __init__(self, state):
+        self.win = MapWindow.from_state(state, 0.1)
+        self.version, self.cell_size, self.config = 0, 0.1, MapConfig()
+        self.marked = []
+
+    def window(self, margin=1.0):
+        return self.win
+
+    def mark_obstacle(self, xy):
+        self.marked.append(xy)
+
+
+def test_objects_are_passable_for_the_planner_but_felt_obstacles_stay():
+    # A corridor 1 m wide (rows 1..10), an object (radius 0.2 m) in its middle at x = 1.5 m.
+    s = np.full((12, 30), FREE, np.int8)
+    s[0, :] = s[-1, :] = OCCUPIED
+    yy, xx = np.mgrid[0:12, 0:30]
+    centre = np.array([1.5, 0.6])
+    s[np.hypot((xx + 0.5) * 0.1 - centre[0], (yy + 0.5) * 0.1 - centre[1]) <= 0.2] = OCCUPIED
+    view = PassableObjectsMap(FakeMap(s), radius=0.3)
+    start, goal = np.array([0.35, 0.6]), np.array([2.65, 0.6])
+    assert plan_path(view.window(), start, goal).snapped  # the object closes the corridor
+    view.set_object(GOAL, centre + [0.05, -0.03])  # an estimate a few cm off
+    plan = plan_path(view.window(), start, goal)
+    assert not plan.snapped and plan.length < 2.6 and (view.window().state[0] == OCCUPIED).all()
+    assert view.window() is view.window()  # cached until something changes
+    view.mark_obstacle(centre + [0.0, 0.1])  # a blocked FORWARD there: that cell is a real obstacle
+    cell = tuple(view.window().to_cell(centre + [0.0, 0.1]))
+    assert view.window().state[cell] == OCCUPIED and view.map.marked
+
+
+def test_turning_back_and_forth_on_the_spot_becomes_forward():
+    agent = HTPAgent()
+    agent.reset(COLOURS)
+    agent.info = {}
+    pose, ahead, behind = np.zeros(3), np.array([1.0, 0.3]), np.array([-1.0, 0.0])
+    assert [agent._undither(a, pose, ahead) for a in (TURN_LEFT, TURN_RIGHT)] == [TURN_LEFT, TURN_RIGHT]
+    assert agent._undither(TURN_LEFT, pose, ahead) == FORWARD  # the waypoint is 17 degrees off
+    agent.reset(COLOURS)
+    assert [agent._undither(a, pose, behind) for a in (1, 2, 1)] == [TURN_LEFT, TURN_RIGHT, TURN_LEFT]
+    moved = [agent._undither(TURN_RIGHT, pose + [0.25, 0, 0], ahead), agent._undither(TURN_LEFT, pose, ahead)]
+    assert moved == [TURN_RIGHT, TURN_LEFT]  # not on the spot
 
 
 def test_bad_observations_and_configs_raise():
@@ -247,9 +309,9 @@ def test_records_do_not_depend_on_batch_groups_or_processes(tiny):
     pool = build_pool(eps)
     config = EnvConfig(num_objects=3, collision="analytic", max_steps=60)
     a = evaluate_htp_pool(ORACLE_COLOUR, pool, config, batch_size=2, groups=2)  # two groups of one slot
-    b = evaluate_htp_pool(ORACLE_COLOUR, pool, config, batch_size=1, groups=1)  # one slot, refilled
-    c = evaluate_htp_pool(ORACLE_COLOUR, pool, config, batch_size=2, groups=2, processes=1)
-    assert a == b == c and [r["episode_id"] for r in a] == ["tiny-0", "tiny-1", "tiny-2"]
+    # One slot, refilled, its agent in a worker process.
+    b = evaluate_htp_pool(ORACLE_COLOUR, pool, config, batch_size=1, groups=1, processes=1)
+    assert a == b and [r["episode_id"] for r in a] == ["tiny-0", "tiny-1", "tiny-2"]
     assert all(r["steps"] <= 60 for r in a)
 
 

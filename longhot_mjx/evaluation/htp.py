@@ -41,6 +41,7 @@ from longhot_mjx.agents.htp.agent import (
     HTPConfig,
     HTPObservation,
 )
+from longhot_mjx.agents.htp.astar import ControllerConfig
 from longhot_mjx.env.config import TURN_LEFT, EnvConfig
 from longhot_mjx.env.pool import EpisodePool, build_pool
 from longhot_mjx.errors import CheckpointError, ConfigError
@@ -148,9 +149,19 @@ def make_setup(
         closeness=closeness_config,
         nav=nav,
         greedy_nav=greedy_nav,
-        detections=method.colour_nav,
+        detections=True,  # the colour object-nav, and the objects the planner treats as passable
     )
     return HTPSetup(method, spec, params, prov)
+
+
+def htp_config_for(config: EnvConfig) -> HTPConfig:
+    """The default `HTPConfig` with the task's hand capacity and motion."""
+    controller = ControllerConfig(
+        forward_step=config.forward_step, turn_degrees=config.turn_degrees, mark_collisions=False
+    )
+    return HTPConfig(
+        hand_capacity=config.hand_capacity, forward_step=config.forward_step, controller=controller
+    )
 
 
 def _check_images(what: str, resolution: int, max_depth: float, config: EnvConfig) -> None:
@@ -331,7 +342,7 @@ def evaluate_htp_pool(
     if batch_size < 1 or groups < 1:
         raise ConfigError(f"batch_size and groups must be >= 1, got {batch_size} and {groups}")
     setup = setup or make_setup(method, config, checkpoint, closeness)
-    htp_config = htp_config or HTPConfig(hand_capacity=config.hand_capacity, forward_step=config.forward_step)
+    htp_config = htp_config or htp_config_for(config)
     spec, params = setup.spec, setup.params
     colour_nav = setup.method.colour_nav
     n = pool.size
@@ -460,7 +471,7 @@ def evaluate_htp_episodes(
     if videos:
         raise ConfigError("episode videos (--video) are not available for HTP methods yet")
     setup = make_setup(method, config, checkpoint, closeness)
-    htp_config = htp_config or HTPConfig(hand_capacity=config.hand_capacity, forward_step=config.forward_step)
+    htp_config = htp_config or htp_config_for(config)
     t0 = time.perf_counter()
     pool = build_pool(episodes, workers=workers)
     stats = RunStats()
@@ -498,5 +509,6 @@ __all__ = [
     "RunStats",
     "evaluate_htp_episodes",
     "evaluate_htp_pool",
+    "htp_config_for",
     "make_setup",
 ]

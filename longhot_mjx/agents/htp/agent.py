@@ -4,6 +4,9 @@
 
 1. folds the depth into the explored map (`mapping.ExploredMap`, odometry frame) and, after a blocked
    FORWARD (the env's ``collided``), marks the obstacle one step ahead (`astar` then plans around it);
+   the planner and the frontiers read it through `PassableObjectsMap`, which shows the task's objects
+   (located by their colours in the RGB frame, when the step provides the colour detections) passable,
+   as they are (SPEC §3) - depth alone would make an object in a doorway a wall;
 2. localises the agent on the topological graph (`graph.TopologicalGraph`, nodes 2 m apart, D = 12
    node-directions) and stores the frame's closeness scores (10 objects, `closeness.OUTPUT_NAMES`) in the
    current node-direction's ``"closeness"`` slot, replacing what an earlier view from there stored;
@@ -17,8 +20,10 @@
      (`astar.PointNavController`). The paper re-chooses it every step; here frontiers are detected and
      scored every ``frontier_every`` (4) exploration steps, and at once when the goal stops bordering
      unknown cells (nearest-frontier choices rarely change in between, and the geodesic scoring is the
-     agent's costliest part). At a reached frontier the agent looks around (``look_around_steps`` turns)
-     before the frontier point is given up; an unreachable one is given up at once.
+     agent's costliest part), and the goal only changes for a frontier ``frontier_switch_margin`` (1 m)
+     nearer (two frontiers about as near otherwise keep the agent turning between them). At a reached
+     frontier the agent looks around (``look_around_steps`` turns) before the frontier point is given
+     up; an unreachable one is given up at once.
    * **Exhausted exploration** (cases the paper leaves open): an object seen only from farther than
      1.5 m is never "discovered" (closeness > F_O^th), so with no frontier left the agent *revisits*: it
      runs the pick-drop module for the still-needed object with the highest stored closeness, however
@@ -37,9 +42,10 @@ Rules around the pick and drop actions (the paper's "sub-task is successful when
 state is changed"): a PICKUP is checked at the next step against O_h; after a failed one the agent takes
 ``retry_gap`` object-nav steps before trying again (e.g. the container stood nearer than the wanted
 target, so the rules offered the container). A DROP empties the hands, the container included (SPEC §4):
-at the goal the held targets are delivered and, with targets left, the container - now at the agent's
-feet - is picked straight back up; a DROP that delivered nothing puts the items down here, so the agent
-picks them up again and counts the goal as undiscovered until a new frame scores it above F_O^th.
+at the goal the held targets are delivered and, with targets left (a drop while revisiting), the
+container - now at the agent's feet - is picked straight back up; a DROP that delivered nothing puts the
+items down here, so the agent picks them up again and counts the goal as undiscovered until a new frame
+scores it above F_O^th.
 
 Object-nav (pluggable, `ObjectNav`): `DelegatedObjectNav` returns `DELEGATE`, the batch step then executes
 the PPO object-nav checkpoint's action for the target (computed inside jit, `evaluation.htp_step`);
@@ -91,8 +97,16 @@ from longhot_mjx.agents.htp.frontiers import (
     select_frontier,
 )
 from longhot_mjx.agents.htp.graph import GraphConfig, TopologicalGraph, direction_to_heading
-from longhot_mjx.agents.htp.mapping import UNKNOWN, ExploredMap, MapConfig
-from longhot_mjx.env.config import DROP, FORWARD, PICKUP, TURN_LEFT
+from longhot_mjx.agents.htp.mapping import (
+    FREE,
+    OCCUPIED,
+    UNKNOWN,
+    ExploredMap,
+    MapConfig,
+    MapWindow,
+    inflate,
+)
+from longhot_mjx.env.config import DROP, FORWARD, PICKUP, TURN_LEFT, TURN_RIGHT
 from longhot_mjx.scenes.objects import K_MAX, OBJECT_RADIUS
 
 #: The action that stands for "the object-nav checkpoint's action" (executed by the batch step).
@@ -126,10 +140,16 @@ class HTPConfig:
       frontier_search_radius: NearestFrontier's first search radius (m).
       frontier_every: frontiers are detected and the nearest one chosen again at least every this many
         exploration steps, and at once when unknown cells no longer lie near the goal (1: every step).
+      frontier_switch_margin: the goal frontier changes only for one at least this much nearer (m of
+        path), so that two frontiers about as near do not make the agent turn back and forth.
       revisit_when_explored: with no frontier left, go for the best-scored needed object (module doc).
       sweep_radius: with no frontier and nothing to revisit, go where no graph node lies within this many
         metres and look around there (None: never).
-      min_detection_pixels: pixels of its colour that make `ColourObjectNav` see the target.
+      min_detection_pixels: pixels of its colour that make an object seen (`ColourObjectNav`, and the
+        object positions of `passable_objects`).
+      passable_objects: plan and find frontiers on a map whose task objects are passable (see
+        `PassableObjectsMap`), at their centres estimated from the colour detections, when given.
+      object_clear_radius: metres around an object's estimated centre shown passable.
       graph, map, planner, controller, frontier: the modules' configs.
     """
 
@@ -145,9 +165,12 @@ class HTPConfig:
     blacklist_radius: float = 0.5
     frontier_search_radius: float = 4.0
     frontier_every: int = 4
+    frontier_switch_margin: float = 1.0
     revisit_when_explored: bool = True
     sweep_radius: float | None = 3.0
     min_detection_pixels: int = 3
+    passable_objects: bool = True
+    object_clear_radius: float = 0.3
     graph: GraphConfig = dataclasses.field(default_factory=GraphConfig)
     map: MapConfig = dataclasses.field(default_factory=MapConfig)
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
@@ -169,6 +192,8 @@ class HTPConfig:
         for name in ("retry_gap", "look_around_steps"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.frontier_switch_margin < 0:
+            raise ValueError(f"frontier_switch_margin must be >= 0, got {self.frontier_switch_margin}")
         if self.forward_step <= 0 or self.blacklist_radius < 0 or self.frontier_search_radius <= 0:
             raise ValueError("need forward_step > 0, frontier_search_radius > 0 and blacklist_radius >= 0")
         if self.sweep_radius is not None and not self.sweep_radius > 0:
@@ -304,6 +329,96 @@ def estimate_centre(pose: np.ndarray, forward: float, right: float, radius: floa
     return np.array([pose[0] + f * c + r * s, pose[1] + f * s - r * c])
 
 
+class PassableObjectsMap:
+    """An `ExploredMap` as the planner and the frontiers see it, with the task's objects passable.
+
+    Objects do not block motion (SPEC §3), but depth shows them like furniture, so the explored map marks
+    their cells occupied; a target, the container or the goal standing in a doorway would then close it
+    for good. This view hands out the map's windows (`window`, cached per map version) with the
+    occupied cells within ``radius`` of each object's last estimated centre (`set_object`) shown free,
+    except cells within one cell of a felt collision (`mark_obstacle`), which are real obstacles.
+    The underlying map is left as it is.
+    """
+
+    def __init__(self, explored_map: ExploredMap, radius: float = 0.3, moved: float = 0.3):
+        self.map = explored_map
+        self.radius = float(radius)
+        self.moved = float(moved)
+        self.reset()
+
+    def reset(self) -> None:
+        self.objects: dict[int, np.ndarray] = {}
+        self._felt: list[np.ndarray] = []
+        self._cache: tuple[tuple, Any] | None = None
+        self._changes = 0
+
+    @property
+    def config(self) -> MapConfig:
+        return self.map.config
+
+    def set_object(self, obj: int, xy: np.ndarray) -> None:
+        """Object `obj` was seen centred at odometry-frame `xy` (2,).
+
+        The first estimate of a place is kept while later ones fall within ``moved`` of it: estimates
+        from other view angles differ by a few centimetres, and a passable disc that shifted with every
+        view would change the planner's passable cells, and so its waypoints, from one step to the next.
+        """
+        xy = np.asarray(xy, np.float64).reshape(2)
+        old = self.objects.get(obj)
+        if old is None or np.hypot(*(old - xy)) > self.moved:
+            self.objects[obj] = xy
+            self._changes += 1
+
+    def mark_obstacle(self, xy: np.ndarray) -> None:
+        """`ExploredMap.mark_obstacle`, remembered so that no object disc clears it."""
+        self.map.mark_obstacle(xy)
+        self._felt.append(np.asarray(xy, np.float64).reshape(-1, 2))
+        self._changes += 1
+
+    def window(self, margin: float = 1.0) -> MapWindow:
+        base = self.map.window(margin)
+        if not self.objects:
+            return base
+        key = (self.map.version, margin, self._changes)
+        if self._cache is not None and self._cache[0] == key:
+            return self._cache[1]
+        cs = base.cell_size
+        r = int(math.ceil(self.radius / cs))
+        offs = np.stack(np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1), indexing="ij"), -1).reshape(
+            -1, 2
+        )
+        offs = offs[np.hypot(*offs.T) * cs <= self.radius]
+        cells = (base.to_cell(np.asarray(list(self.objects.values())))[:, None, :] + offs[None]).reshape(
+            -1, 2
+        )
+        cells = cells[base.contains(cells)]
+        keep = np.zeros(base.shape, bool)
+        if self._felt:
+            felt = base.to_cell(np.concatenate(self._felt))
+            for dy in (-1, 0, 1):
+                for dx in (-1, 0, 1):
+                    near = felt + (dy, dx)
+                    near = near[base.contains(near)]
+                    keep[near[:, 0], near[:, 1]] = True
+        state = base.state.copy()
+        clear = np.zeros(base.shape, bool)
+        clear[cells[:, 0], cells[:, 1]] = True
+        clear &= (state == OCCUPIED) & ~keep
+        if not clear.any():
+            self._cache = (key, base)
+            return base
+        state[clear] = FREE
+        win = MapWindow(
+            state=state,
+            inflated=inflate(state == OCCUPIED, cs, self.map.config.agent_radius),
+            offset=base.offset,
+            corner=base.corner,
+            cell_size=cs,
+        )
+        self._cache = (key, win)
+        return win
+
+
 @dataclasses.dataclass
 class _PickDrop:
     """State of one pick-drop attempt (for object `target`)."""
@@ -332,6 +447,7 @@ class HTPAgent:
         self.config = config or HTPConfig()
         self.object_nav: ObjectNav = object_nav if object_nav is not None else DelegatedObjectNav()
         self.map = ExploredMap(self.config.map)
+        self.nav_map = PassableObjectsMap(self.map, self.config.object_clear_radius)
         self.graph = TopologicalGraph(self.config.graph, {CLOSENESS_SLOT: NUM_OBJECTS})
         self.tracker = FrontierTracker(self.config.graph.num_directions)
         self.controller = PointNavController(self.config.planner, self.config.controller)
@@ -348,6 +464,7 @@ class HTPAgent:
             raise ValueError(f"target colours repeat: {colours.tolist()}")
         self.target_colours = colours
         self.map.reset()
+        self.nav_map.reset()
         self.graph.reset()
         self.tracker.reset()
         self.controller.reset()
@@ -368,6 +485,7 @@ class HTPAgent:
         self.sweep_look = 0
         self.swept: list[np.ndarray] = []
         self._nav_used = False
+        self._recent: list[tuple[float, float, int]] = []
 
     # ------------------------------------------------------------------------------------- step
     def step(self, obs: HTPObservation) -> HTPDecision:
@@ -390,14 +508,19 @@ class HTPAgent:
         self.map.update(obs.depth, pose)
         if obs.collided:
             reach = cfg.forward_step + self.map.config.agent_radius
-            self.map.mark_obstacle(xy + reach * np.array([math.cos(yaw), math.sin(yaw)]))
+            self.nav_map.mark_obstacle(xy + reach * np.array([math.cos(yaw), math.sin(yaw)]))
+        if cfg.passable_objects and obs.detections is not None:
+            det = np.asarray(obs.detections, np.float64)
+            for obj in np.nonzero(det[:, 0] >= cfg.min_detection_pixels)[0]:
+                self.nav_map.set_object(int(obj), estimate_centre(pose, det[obj, 1], det[obj, 2]))
         loc = self.graph.update(xy, yaw, self.t)
         self.graph.write(CLOSENESS_SLOT, score.astype(np.float32))
         self.excluded &= ~(score > cfg.closeness_threshold)
-        info: dict[str, Any] = {"step": self.t}
+        info: dict[str, Any] = {"step": self.t, "subgoal": None, "waypoint": None}
         self.info = info
         self._nav_used = False
         action = self._decide(obs, hand, goal, score, pose, loc.node)
+        action = self._undither(action, pose, info.get("waypoint"))
         self.t += 1
         nav_target, nav_reset = -1, False
         if action == DELEGATE:
@@ -409,13 +532,36 @@ class HTPAgent:
             self.pending = (action, hand.copy(), goal.copy())
         info.update(
             action=action,
-            subgoal=self.controller.goal,
             node_positions=self.graph.positions,
             node_closeness=self.node_closeness(),
             node=loc.node,
             direction=loc.direction,
         )
         return HTPDecision(action=int(action), nav_target=nav_target, nav_reset=nav_reset, info=info)
+
+    def _undither(self, action: int, pose: np.ndarray, waypoint: np.ndarray | None) -> int:
+        """FORWARD instead of a third turn back and forth on the spot towards a waypoint within 45 degrees.
+
+        The A* controller's waypoint can flip between two cells as a turn shows the map a little more,
+        each flip asking for the opposite turn; the agent would then turn left and right for good.
+        """
+        xy = (float(pose[0]), float(pose[1]))
+        recent = self._recent
+        if (
+            waypoint is not None
+            and action in (TURN_LEFT, TURN_RIGHT)
+            and len(recent) >= 2
+            and all(abs(x - xy[0]) + abs(y - xy[1]) < 1e-6 for x, y, _ in recent[-2:])
+            and {recent[-1][2], recent[-2][2]} == {TURN_LEFT, TURN_RIGHT}
+            and action == recent[-2][2]
+        ):
+            bearing = math.atan2(waypoint[1] - xy[1], waypoint[0] - xy[0])
+            if abs((bearing - float(pose[2]) + math.pi) % (2 * math.pi) - math.pi) <= math.radians(45):
+                action = FORWARD
+                self.info["undithered"] = True
+        recent.append((*xy, int(action)))
+        del recent[:-3]
+        return action
 
     def _slot(self, obj: int) -> int:
         """The object-nav one-hot slot of object `obj` (colour indices, container, goal: the same ids)."""
@@ -510,6 +656,8 @@ class HTPAgent:
         if held_targets > 0 and delivered == 0:  # not at the goal: pick it all up again
             self.excluded[GOAL] = True
             self.recollect = dropped
+        elif hand0[k] and not goal.all():  # delivered (a revisit) with targets left: take the container back
+            self.recollect = 1
         elif hand0[k] and not goal.all():  # the container lies at the agent's feet
             self.recollect = 1
         # `recollect` counts the PICKUPs still to emit, this one included.
@@ -602,10 +750,16 @@ class HTPAgent:
         )
         if not keep:
             self._since_select = 0
-            window = self.map.window(cfg.controller.window_margin)
+            window = self.nav_map.window(cfg.controller.window_margin)
             fs = self.tracker.update(detect_frontiers(window, xy, cfg.frontier), node, xy, yaw)
             scores = self._frontier_scores(fs, xy)
             choice = select_frontier(scores)
+            if choice is not None and self.frontier_goal is not None:  # keep the goal unless clearly beaten
+                d = np.hypot(*(fs.points - self.frontier_goal).T)
+                cur = int(np.argmin(np.where(np.isfinite(scores), d, np.inf)))
+                near = d[cur] <= cfg.blacklist_radius and np.isfinite(scores[cur])
+                if near and scores[choice] < scores[cur] + cfg.frontier_switch_margin:
+                    choice = cur
             self._frontiers = (fs.points, scores, choice)
             if choice is None:
                 self.frontier_goal = None
@@ -619,9 +773,9 @@ class HTPAgent:
         self.info.update(frontiers=points, frontier_scores=scores, frontier_choice=choice)
         assert self.frontier_goal is not None
         self.controller.set_goal(self.frontier_goal)
-        nav = self.controller.step(self.map, pose, collided=obs.collided)
+        nav = self.controller.step(self.nav_map, pose, collided=obs.collided)
         if nav.status == MOVING:
-            self.info["waypoint"] = nav.waypoint
+            self.info.update(subgoal=self.controller.goal, waypoint=nav.waypoint)
             return int(nav.action)
         if nav.status == REACHED and self.look_around < cfg.look_around_steps:
             self.look_around += 1
@@ -680,7 +834,7 @@ class HTPAgent:
     def _sweep_target(self, xy: np.ndarray) -> np.ndarray | None:
         """The reachable cell nearest by path that lies farther than ``sweep_radius`` from every graph node
         and every earlier sweep goal, or None."""
-        window = self.map.window(self.config.controller.window_margin)
+        window = self.nav_map.window(self.config.controller.window_margin)
         reach = reachable_mask(window, xy)
         if not reach.any():
             return None
@@ -706,9 +860,9 @@ class HTPAgent:
         current = self.controller.goal
         if current is None or np.hypot(*(goal_xy - current)) > 0.25:
             self.controller.set_goal(goal_xy)
-        nav = self.controller.step(self.map, np.asarray(obs.odometry, np.float64), collided=obs.collided)
+        nav = self.controller.step(self.nav_map, np.asarray(obs.odometry, np.float64), collided=obs.collided)
         if nav.status == MOVING:
-            self.info["waypoint"] = nav.waypoint
+            self.info.update(subgoal=self.controller.goal, waypoint=nav.waypoint)
             return int(nav.action)
         return None
 
@@ -724,5 +878,6 @@ __all__ = [
     "HTPDecision",
     "HTPObservation",
     "ObjectNav",
+    "PassableObjectsMap",
     "estimate_centre",
 ]
