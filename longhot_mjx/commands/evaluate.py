@@ -57,7 +57,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=_non_negative,
         default=0,
         metavar="K",
-        help="also write videos of the first K episodes to OUT/videos/episode_XXXX.mp4",
+        help="also write videos of the first K episodes to OUT/videos/episode_XXXX.mp4 "
+        "(htp-*: htp_episode_XXXX.mp4 and PNG stills)",
     )
 
 
@@ -65,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
     from longhot_mjx.env.config import load_env_config
     from longhot_mjx.errors import ConfigError
     from longhot_mjx.evaluation.evaluate import evaluate_episodes, format_table, write_json
-    from longhot_mjx.evaluation.htp import HTP_METHODS, evaluate_htp_episodes
+    from longhot_mjx.evaluation.htp import HTP_METHODS
+    from longhot_mjx.evaluation.htp_video import evaluate_htp_with_videos
     from longhot_mjx.scenes.dataset import load_dataset
     from longhot_mjx.scenes.episodes import sample_episodes
     from longhot_mjx.training.run import latest_checkpoint
@@ -90,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     config = load_env_config(args.env_config, overrides)
     evaluate = evaluate_episodes
     if args.method in HTP_METHODS:
-        evaluate = functools.partial(evaluate_htp_episodes, closeness=args.closeness)
+        evaluate = functools.partial(evaluate_htp_with_videos, closeness=args.closeness)
     elif args.closeness is not None:
         raise ConfigError(f"--closeness is for the HTP methods, not {args.method!r}")
     doc = evaluate(
