@@ -36,14 +36,15 @@ POSE = np.array([-1.0, 2.0, math.pi / 2])
 
 def make_agent() -> HTPAgent:
     """An agent in a hand-made state: a free cone ahead of the start, one felt obstacle, three nodes on
-    a path (two edges), stored closeness for red (palette 0), two frontiers and an A* subgoal."""
+    a path (two edges), stored closeness for red (palette 0; none at node 0), two frontiers and an A*
+    subgoal."""
     agent = HTPAgent()
     agent.reset([0, 1])
     agent.map.update(np.full((32, 32), 5.0), np.zeros(3))  # nothing within 5 m: the view cone is free
     agent.map.mark_obstacle(WALL)
     for t, xy in enumerate(NODES):
         agent.graph.update(xy, 0.0, t)
-    for i, value in enumerate([0.2, 0.55, 0.9]):
+    for i, value in enumerate([0.0, 0.55, 0.9]):
         score = np.zeros(10, np.float32)
         score[0] = value
         agent.graph.write(CLOSENESS_SLOT, score, node=i)
@@ -134,10 +135,10 @@ def test_hand_made_state_draws_map_graph_frontiers_subgoal_and_scores_where_they
         c, row = view.to_pixel(xy)
         box = img[top + row + r : top + row + r + 20, c - 3 * r : c + 3 * r]
         assert (count_colour(box, vh.SCORE_RGB) > 5) == scored
-    for xy in NODES:
+    for xy, seen in zip(NODES, [False, True, True], strict=True):  # node 0 stored closeness 0: no number
         c, row = view.to_pixel(xy)
-        box = img[top + row - 16 : top + row, c - 30 : c + 34]
-        assert count_colour(box, vh.CLOSENESS_RGB) > 5
+        box = img[top + row - 16 : top + row, c - 4 : c + 34]
+        assert (count_colour(box, vh.CLOSENESS_RGB) > 5) == seen
     # Exploring: no object to score, so no blue numbers.
     agent.info["high_level"] = EXPLORE
     explore = vh.draw_htp_state(agent, POSE, view)
@@ -233,7 +234,8 @@ def test_recorded_tiny_episode_is_the_evaluated_one(tmp_path):
     run = run_htp_episode(ORACLE_COLOUR, pool, 0, config, out_dir=tmp_path, still_every=10)
     (rec,) = evaluate_htp_pool(ORACLE_COLOUR, pool, config, batch_size=1)
     assert run.record == rec and rec["steps"] == 30
-    assert len(run.actions) == len(run.decisions) == len(run.modes) == 30 and run.trail.shape == (31, 2)
+    assert len(run.actions) == len(run.decisions) == len(run.modes) == 30 and run.odometry.shape == (31, 3)
+    assert run.hand.shape == (31, 4) and run.goal_state.shape == (31, 3)
     assert run.video == tmp_path / video_name(0)
     frames = read_frames(run.video)
     assert len(frames) == run.frames == 31

@@ -82,7 +82,8 @@ class HTPEpisode:
       actions: int ``(L,)`` the env action executed at each step (object-nav actions resolved).
       decisions: int ``(L,)`` the agent's decision at each step (`DELEGATE` for the object-nav policy).
       modes: the agent's module phase at each step (``explore``, ``approach``, ...).
-      trail: float ``(L + 1, 2)`` odometry-frame positions after 0..L steps.
+      odometry: float ``(L + 1, 3)`` the odometry ``(x, y, yaw)`` after 0..L steps.
+      hand, goal_state: float ``(L + 1, K + 1)`` and ``(L + 1, K)``: O_h and O_g after 0..L steps.
       agent: the agent, in its state after the last decision.
       video: the video file (None without recording); frames: frames written.
       stills: the PNG files written, in step order.
@@ -92,7 +93,9 @@ class HTPEpisode:
     actions: np.ndarray
     decisions: np.ndarray
     modes: list[str]
-    trail: np.ndarray
+    odometry: np.ndarray
+    hand: np.ndarray
+    goal_state: np.ndarray
     agent: HTPAgent
     video: Path | None = None
     frames: int = 0
@@ -283,13 +286,17 @@ def run_htp_episode(
     actions: list[int] = []
     decisions: list[int] = []
     modes: list[str] = []
-    trail: list[np.ndarray] = []
+    odometry: list[np.ndarray] = []
+    hands: list[np.ndarray] = []
+    goals: list[np.ndarray] = []
     prev: dict[str, Any] | None = None
     t = 0
     try:
         while True:
             out = jax.device_get(pending)
-            trail.append(np.asarray(out["odometry"][0, :2], np.float64))
+            odometry.append(np.asarray(out["odometry"][0], np.float64))
+            hands.append(np.asarray(out["hand"][0], np.float64))
+            goals.append(np.asarray(out["goal_state"][0], np.float64))
             if t > 0:
                 actions.append(int(out["executed"][0]))
             if bool(out["done"][0]):
@@ -301,7 +308,7 @@ def run_htp_episode(
             modes.append(str(d.info.get("mode", "")))
             if recorder is not None:
                 event = "start" if t == 0 else _event(prev, out)
-                recorder.frame(t, out, batch, agent, np.asarray(trail), event=event)
+                recorder.frame(t, out, batch, agent, np.asarray(odometry)[:, :2], event=event)
             prev = out
             batch, pending = step_batch(
                 spec,
@@ -323,7 +330,13 @@ def run_htp_episode(
             caption: list[HeaderLine] = [[f"step {t}   episode over: {end.upper()}"]]
             event = _event(prev, out)
             recorder.frame(
-                t, out, batch, agent, np.asarray(trail), caption, end if event is None else f"{event}_{end}"
+                t,
+                out,
+                batch,
+                agent,
+                np.asarray(odometry)[:, :2],
+                caption,
+                end if event is None else f"{event}_{end}",
             )
     except BaseException:
         if recorder is not None:
@@ -337,7 +350,9 @@ def run_htp_episode(
         actions=np.asarray(actions, np.int64),
         decisions=np.asarray(decisions, np.int64),
         modes=modes,
-        trail=np.asarray(trail),
+        odometry=np.asarray(odometry),
+        hand=np.asarray(hands),
+        goal_state=np.asarray(goals),
         agent=agent,
     )
     if recorder is not None:

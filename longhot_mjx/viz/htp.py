@@ -9,7 +9,7 @@
   frontier by minus its path length in metres; a frontier that may not be chosen, score -inf, gets no
   number);
 * when the high-level action is Pickup[o] or Drop (o = the goal), each node's best stored closeness for o
-  in blue (``agent.node_closeness()``);
+  in blue (``agent.node_closeness()``; nodes whose closeness rounds to 0.00 get no number);
 * the A* subgoal as an orange star, with the planned path (orange line, ``agent.controller.plan``) and its
   waypoint (orange dot), on steps where the A* controller moved the agent;
 * the objects the agent has located (``agent.nav_map.objects``: centres estimated from the colour
@@ -453,6 +453,8 @@ def draw_htp_map(
     if target is not None and len(nodes):
         values = agent.node_closeness()[:, target]
         for p, v in zip(nodes, values, strict=True):
+            if v < 0.005:  # never seen from there (or too far): no number, "0.00" everywhere hides the rest
+                continue
             _text(img, f"{v:.2f}", (int(p[0]) + sz["node"] + 2, int(p[1]) - sz["node"] - 2), CLOSENESS_RGB)
     if scores is not None:
         for p, s in zip(fpx, np.asarray(scores, np.float64).reshape(-1), strict=True):
