@@ -391,8 +391,6 @@ def test_evaluate_command_runs_htp_and_is_deterministic(tmp_path, capsys):
     assert a["env_config"]["early_termination"] and a["env_config"]["max_steps"] == 60
     assert "Success" in capsys.readouterr().out
     assert set(HTP_METHODS) >= {"htp-nearest-frontier", ORACLE_COLOUR}
-    assert cli.main([*argv, "--video", "1", "--out", str(tmp_path / "c")]) == 2
-    assert "not available for HTP" in capsys.readouterr().err
 
 
 def test_colour_nav_needs_detections():

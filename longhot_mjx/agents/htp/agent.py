@@ -15,15 +15,22 @@
 4. runs the sub-task's module:
 
    * **Explore** (NearestFrontier): frontiers of the explored map with their parent node-directions
-     (`frontiers.FrontierTracker`); among the node-directions' representative frontiers the one with the
-     shortest geodesic path (`frontiers.NearestFrontier`) is the goal of the A* controller
-     (`astar.PointNavController`). The paper re-chooses it every step; here frontiers are detected and
-     scored every ``frontier_every`` (4) exploration steps, and at once when the goal stops bordering
-     unknown cells (nearest-frontier choices rarely change in between, and the geodesic scoring is the
-     agent's costliest part), and the goal only changes for a frontier ``frontier_switch_margin`` (1 m)
-     nearer (two frontiers about as near otherwise keep the agent turning between them). At a reached
-     frontier the agent looks around (``look_around_steps`` turns) before the frontier point is given
-     up; an unreachable one is given up at once.
+     (`frontiers.FrontierTracker`); the reachable frontier with the shortest geodesic path
+     (`frontiers.NearestFrontier`) is the goal of the A* controller (`astar.PointNavController`). The
+     paper picks among the node-directions' representative frontiers (``frontier_candidates =
+     "representatives"``), but a frontier inherits the parent of any frontier it shares a cell with, and
+     the boundary of the explored area is mostly one growing curve, so after a while nearly every
+     frontier has the parent of the first update (all 8 in a default test episode after 1,500 steps):
+     one representative is left, the one nearest the mean of all frontier points, and the agent shuttles
+     between distant frontiers without ever taking the near ones. Nearest-frontier exploration
+     therefore lets every reachable frontier compete (``"all"``, the default); the parents are kept for
+     pictures and for score-weighted variants. The paper re-chooses the goal every step; here
+     frontiers are detected and scored every ``frontier_every`` (4) exploration steps, and at once when
+     the goal stops bordering unknown cells (nearest-frontier choices rarely change in between, and the
+     geodesic scoring is the agent's costliest part), and the goal only changes for a frontier
+     ``frontier_switch_margin`` (1 m) nearer (two frontiers about as near otherwise keep the agent
+     turning between them). At a reached frontier the agent looks around (``look_around_steps`` turns)
+     before the frontier point is given up; an unreachable one is given up at once.
    * **Exhausted exploration** (cases the paper leaves open): an object seen only from farther than
      1.5 m is never "discovered" (closeness > F_O^th), so with no frontier left the agent *revisits*: it
      runs the pick-drop module for the still-needed object with the highest stored closeness, however
@@ -64,7 +71,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import cv2
 import numpy as np
@@ -140,6 +147,8 @@ class HTPConfig:
       frontier_search_radius: NearestFrontier's first search radius (m).
       frontier_every: frontiers are detected and the nearest one chosen again at least every this many
         exploration steps, and at once when unknown cells no longer lie near the goal (1: every step).
+      frontier_candidates: "all" reachable frontiers compete, or only each node-direction's
+        "representatives" (see the module docstring for why "all" is the default).
       frontier_switch_margin: the goal frontier changes only for one at least this much nearer (m of
         path), so that two frontiers about as near do not make the agent turn back and forth.
       revisit_when_explored: with no frontier left, go for the best-scored needed object (module doc).
@@ -166,6 +175,7 @@ class HTPConfig:
     frontier_search_radius: float = 4.0
     frontier_every: int = 4
     frontier_switch_margin: float = 1.0
+    frontier_candidates: Literal["all", "representatives"] = "all"
     revisit_when_explored: bool = True
     sweep_radius: float | None = 3.0
     min_detection_pixels: int = 3
@@ -192,6 +202,10 @@ class HTPConfig:
         for name in ("retry_gap", "look_around_steps"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.frontier_candidates not in ("all", "representatives"):
+            raise ValueError(
+                f"frontier_candidates must be all or representatives, got {self.frontier_candidates!r}"
+            )
         if self.frontier_switch_margin < 0:
             raise ValueError(f"frontier_switch_margin must be >= 0, got {self.frontier_switch_margin}")
         if self.forward_step <= 0 or self.blacklist_radius < 0 or self.frontier_search_radius <= 0:
@@ -796,9 +810,12 @@ class HTPAgent:
         return bool((patch == UNKNOWN).any())
 
     def _frontier_scores(self, fs: FrontierSet, xy: np.ndarray) -> np.ndarray:
-        """NearestFrontier scores of the node-directions' representative frontiers (others -inf)."""
+        """NearestFrontier scores of the candidate frontiers (``frontier_candidates``; others -inf)."""
         allowed = np.zeros(len(fs), bool)
-        allowed[list(node_direction_representatives(fs).values())] = True
+        if self.config.frontier_candidates == "all":
+            allowed[:] = True
+        else:
+            allowed[list(node_direction_representatives(fs).values())] = True
         if self.blacklist and len(fs):
             bl = np.asarray(self.blacklist)
             d = np.hypot(*(fs.points[:, None, :] - bl[None, :, :]).transpose(2, 0, 1))
