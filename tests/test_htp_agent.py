@@ -1,9 +1,8 @@
-"""HTP end to end: the agent's control flow on hand-made observations, the batch step's perception, whole
-episodes on the tiny flat, and `longhot evaluate` with the HTP methods."""
+"""HTP end to end: the agent's control flow on hand-made observations, the batch step's perception, and
+whole episodes on the tiny flat (the evaluator's other paths: tests/test_htp_evaluate.py)."""
 
 from __future__ import annotations
 
-import json
 import math
 import time
 
@@ -13,7 +12,6 @@ import numpy as np
 import pytest
 
 from envkit import tiny_episode
-from longhot_mjx import cli
 from longhot_mjx.agents.htp.agent import (
     DELEGATE,
     ColourObjectNav,
@@ -29,10 +27,9 @@ from longhot_mjx.agents.htp.mapping import FREE, OCCUPIED, MapConfig, MapWindow
 from longhot_mjx.env.config import DROP, FORWARD, PICKUP, TURN_LEFT, TURN_RIGHT, EnvConfig
 from longhot_mjx.env.pool import build_pool
 from longhot_mjx.env.rules import HELD, IN_SCENE
-from longhot_mjx.errors import CheckpointError, ConfigError
 from longhot_mjx.evaluation import htp_step as hs
 from longhot_mjx.evaluation.evaluate import RECORD_KEYS
-from longhot_mjx.evaluation.htp import HTP_METHODS, RunStats, evaluate_htp_pool
+from longhot_mjx.evaluation.htp import RunStats, evaluate_htp_pool
 from longhot_mjx.render.camera import LIGHT_AMBIENT, CameraConfig
 from longhot_mjx.scenes import objects
 from longhot_mjx.training.supervised import SamplingConfig, frame_at
@@ -313,84 +310,6 @@ def test_records_do_not_depend_on_batch_groups_or_processes(tiny):
     b = evaluate_htp_pool(ORACLE_COLOUR, pool, config, batch_size=1, groups=1, processes=1)
     assert a == b and [r["episode_id"] for r in a] == ["tiny-0", "tiny-1", "tiny-2"]
     assert all(r["steps"] <= 60 for r in a)
-
-
-def test_checkpoint_variants_run_and_missing_checkpoints_raise(tiny, tmp_path):
-    from longhot_mjx.agents.htp.closeness import ClosenessConfig, init_closeness, save_closeness
-    from longhot_mjx.agents.networks import NetworkConfig, random_params
-    from longhot_mjx.env.objectnav import ObjectNavConfig
-    from longhot_mjx.training.checkpoint import save_checkpoint
-    from longhot_mjx.training.ppo import TrainConfig, make_optimizer
-
-    _, pool = tiny
-    config = EnvConfig(num_objects=3, collision="analytic", max_steps=40)
-    net = NetworkConfig(hidden_size=8, visual_features=8, state_features=8, action_embedding=8)
-    nav_env = ObjectNavConfig()
-    train = TrainConfig(agent="objectnav", network=net, num_envs=4, num_steps=8, total_env_steps=320)
-    params = random_params("objectnav", net, nav_env, seed=0)
-    nav = save_checkpoint(tmp_path / "nav", params, make_optimizer(train).init(params), 1, train, nav_env)
-    fo = ClosenessConfig(features=8)
-    close = save_closeness(tmp_path / "fo", init_closeness(fo, jax.random.PRNGKey(0)), fo, 1)
-    stats = RunStats()
-    recs = evaluate_htp_pool(
-        "htp-nearest-frontier", pool, config, checkpoint=str(nav), closeness=str(close), stats=stats
-    )
-    assert len(recs) == 1 and recs[0]["steps"] == 40 and stats.agent_steps == 40
-    with pytest.raises(CheckpointError, match="--checkpoint"):
-        evaluate_htp_pool("htp-nearest-frontier-oracle-closeness", pool, config)
-    with pytest.raises(CheckpointError, match="--closeness"):
-        evaluate_htp_pool("htp-nearest-frontier-colour-nav", pool, config)
-    with pytest.raises(ConfigError, match="takes no --checkpoint"):
-        evaluate_htp_pool(ORACLE_COLOUR, pool, config, checkpoint=str(nav))
-    fo48 = ClosenessConfig(resolution=48, features=8)
-    with pytest.raises(CheckpointError, match="48x48"):
-        evaluate_htp_pool(
-            "htp-nearest-frontier-colour-nav",
-            pool,
-            config,
-            closeness=str(
-                save_closeness(tmp_path / "fo48", init_closeness(fo48, jax.random.PRNGKey(0)), fo48, 1)
-            ),
-        )
-
-
-def test_delegated_steps_execute_the_object_nav_policy(tiny, tmp_path):
-    """The batch step replaces DELEGATE by the network's action, from a fresh GRU state on a hand-over."""
-    from longhot_mjx.agents.networks import NetworkConfig, make_network, random_params
-    from longhot_mjx.env.objectnav import ObjectNavConfig
-
-    _, pool = tiny
-    net = NetworkConfig(hidden_size=8, visual_features=8, state_features=8, action_embedding=8)
-    params = random_params("objectnav", net, ObjectNavConfig(), seed=1)
-    spec = hs.StepSpec(env=EnvConfig(num_objects=3, collision="analytic"), nav=make_network("objectnav", net))
-    p = {"nav": params}
-    idx = jnp.zeros(2, jnp.int32)
-    batch, _ = hs.init_batch(spec, pool, p, idx, jnp.array([0, 1], jnp.int32))
-    key = jax.random.PRNGKey(3)
-    f = jnp.zeros(2, bool)
-    z = jnp.zeros(2, jnp.int32)
-    acts = jnp.array([DELEGATE, TURN_LEFT], jnp.int32)
-    new, out = hs.step_batch(spec, pool, p, batch, acts, jnp.array([2, 2]), jnp.ones(2, bool), f, z, z, key)
-    executed = np.asarray(out["executed"])
-    assert 0 <= executed[0] < 3 and executed[1] == TURN_LEFT
-    assert np.abs(np.asarray(new.nav_carry[0])).sum() > 0 and np.abs(np.asarray(new.nav_carry[1])).sum() == 0
-    again = hs.step_batch(spec, pool, p, batch, acts, jnp.array([2, 2]), jnp.ones(2, bool), f, z, z, key)[1]
-    assert int(again["executed"][0]) == executed[0]  # same key, same episode index and step: same action
-
-
-def test_evaluate_command_runs_htp_and_is_deterministic(tmp_path, capsys):
-    argv = ["evaluate", "--method", ORACLE_COLOUR, "--split", "test", "--episodes", "2", "--workers", "1"]
-    argv += ["--set", "max_steps=60", "--set", "collision=analytic", "--batch", "2", "--early-termination"]
-    assert cli.main([*argv, "--out", str(tmp_path / "a")]) == 0
-    assert cli.main([*argv, "--out", str(tmp_path / "b")]) == 0
-    a = json.loads((tmp_path / "a" / "metrics.json").read_text())
-    b = json.loads((tmp_path / "b" / "metrics.json").read_text())
-    assert a["records"] == b["records"] and len(a["records"]) == 2 and a["method"] == ORACLE_COLOUR
-    assert all(r["steps"] == 60 for r in a["records"]) and a["htp"]["agent_steps"] == 120
-    assert a["htp"]["closeness"].startswith("oracle") and "success" in a and a["commit"]
-    assert a["env_config"]["early_termination"] and a["env_config"]["max_steps"] == 60
-    assert "Success" in capsys.readouterr().out
-    assert set(HTP_METHODS) >= {"htp-nearest-frontier", ORACLE_COLOUR}
 
 
 def test_colour_nav_needs_detections():

@@ -10,6 +10,11 @@ Host-only. Methods (`HTP_METHODS`), by their two pluggable parts:
                                                     (`agent.ColourObjectNav`: colour detection + A*)
   htp-nearest-frontier-oracle-closeness-colour-nav  neither checkpoint
 
+Every method's step also computes the colour detections of `evaluation.htp_step`: the colour object-nav
+steers by them, and every agent uses them to keep the task's objects passable on its planning map
+(`agent.PassableObjectsMap`). The metrics document gets an ``"htp"`` block: where closeness and
+object-nav came from, the `HTPConfig`, the agent steps and their rate, B, groups and processes.
+
 The loop (`evaluate_htp_pool`): the B slots run episodes of the pool in order; a slot whose episode ended
 records it and starts the next episode in the same device call (continuous batching), a slot with no
 episode left stays frozen and is skipped. The slots form `groups` groups stepped in turn: while the device
