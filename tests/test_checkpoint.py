@@ -113,3 +113,7 @@ def test_save_replaces_and_leaves_no_temp_files(saved, tmp_path):
     save_checkpoint(tmp_path / "ck", params, opt_state, 2, TRAIN, ENV)
     assert load_policy(p).info.step == 2
     assert [x.name for x in tmp_path.iterdir()] == ["ck"]
+    # No file of the folder names the machine's temporary path (orbax's commit marker is dropped).
+    for f in p.rglob("*"):
+        if f.is_file():
+            assert str(tmp_path).encode() not in f.read_bytes(), f

@@ -63,6 +63,9 @@ def save_checkpoint(
         ckpt.save(tmp / "params", params)
         ckpt.save(tmp / "opt_state", opt_state)
         ckpt.wait_until_finished()
+        # orbax's marker file records the absolute temporary path; the folder does not need it.
+        for marker in tmp.glob("*/commit_success.txt"):
+            marker.unlink()
         save_config_json(train_config, tmp / "train_config.json")
         save_config_json(env_config, tmp / "env_config.json")
         meta = {

@@ -193,6 +193,9 @@ def save_closeness(
         ckpt = ocp.StandardCheckpointer()
         ckpt.save(tmp / "params", params)
         ckpt.wait_until_finished()
+        # orbax's marker file records the absolute temporary path; the folder does not need it.
+        for marker in tmp.glob("*/commit_success.txt"):
+            marker.unlink()
         save_config_json(config, tmp / "closeness_config.json")
         if train_config is not None:
             save_config_json(train_config, tmp / "train_config.json")
