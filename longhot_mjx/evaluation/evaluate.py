@@ -8,9 +8,6 @@ Evaluation is deterministic: the same episodes, method, checkpoint and seed give
 from __future__ import annotations
 
 import dataclasses
-import json
-import os
-import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -27,6 +24,7 @@ from longhot_mjx.env.pool import EpisodePool, build_pool
 from longhot_mjx.env.transport import TransportEnv
 from longhot_mjx.env.wrappers import VmapWrapper
 from longhot_mjx.evaluation.methods import Policy, make_policy
+from longhot_mjx.files import write_json  # noqa: F401 (re-exported: commands write metrics.json with it)
 
 RECORD_KEYS = (*METRIC_NAMES, "g_pl", "steps")
 
@@ -126,20 +124,6 @@ def summarize(
         doc["seconds"] = round(seconds, 2)
     doc["records"] = list(records)
     return doc
-
-
-def write_json(path: Path, doc: dict[str, Any]) -> None:
-    """Write JSON atomically (temp file in the same folder, then rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(doc, f, indent=1)
-            f.write("\n")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def format_table(docs: Sequence[dict[str, Any]]) -> str:

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from longhot_mjx.env.metrics import METRIC_NAMES
 from longhot_mjx.errors import LongHotError
+from longhot_mjx.files import write_text
 
 HEADERS = {
     "success": "Success",
@@ -71,17 +71,7 @@ def write_report(path: str | os.PathLike, title: str, intro: str, entries: Seque
     """Write a markdown file: `title`, `intro`, then the table of (label, metrics.json path) entries."""
     docs = [read_metrics(p) for _, p in entries]
     text = f"# {title}\n\n{intro.strip()}\n\n" + markdown_table(docs, [label for label, _ in entries])
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    return write_text(path, text)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -19,8 +19,6 @@ import dataclasses
 import functools
 import json
 import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +38,7 @@ from longhot_mjx.config import config_from_dict, save_config_json, to_dict
 from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.objectnav import ObjectNavConfig
 from longhot_mjx.errors import CheckpointError, LongHotError
+from longhot_mjx.files import save_orbax, staged_folder
 from longhot_mjx.training.ppo import RunnerState, TrainConfig, Trainer, make_optimizer
 
 FORMAT = 1
@@ -56,16 +55,8 @@ def save_checkpoint(
 ) -> Path:
     """Write a checkpoint folder at `path` (replacing one that is there); returns its path."""
     path = Path(path).absolute()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
-    try:
-        ckpt = ocp.StandardCheckpointer()
-        ckpt.save(tmp / "params", params)
-        ckpt.save(tmp / "opt_state", opt_state)
-        ckpt.wait_until_finished()
-        # orbax's marker file records the absolute temporary path; the folder does not need it.
-        for marker in tmp.glob("*/commit_success.txt"):
-            marker.unlink()
+    with staged_folder(path) as tmp:
+        save_orbax(tmp, params=params, opt_state=opt_state)
         save_config_json(train_config, tmp / "train_config.json")
         save_config_json(env_config, tmp / "env_config.json")
         meta = {
@@ -75,16 +66,6 @@ def save_checkpoint(
             "env_steps": int(step) * train_config.num_envs * train_config.num_steps,
         }
         (tmp / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
-        if path.exists():
-            old = path.with_name(f".{path.name}.old")
-            shutil.rmtree(old, ignore_errors=True)
-            os.replace(path, old)
-            os.replace(tmp, path)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, path)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     return path
 
 

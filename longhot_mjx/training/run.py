@@ -20,7 +20,6 @@ import os
 import re
 import shutil
 import signal
-import tempfile
 import threading
 import time
 from pathlib import Path
@@ -29,6 +28,7 @@ import jax
 
 from longhot_mjx.config import config_from_dict, save_config_json, to_dict
 from longhot_mjx.errors import CheckpointError, ConfigError
+from longhot_mjx.files import write_json
 from longhot_mjx.training.ppo import TrainConfig, build_env, load_task_config, make_train
 
 CHECKPOINT_RE = re.compile(r"^update_(\d{8})$")
@@ -211,18 +211,5 @@ def run_training(
         "device": provenance.device(),
         "commit": provenance.commit(),
     }
-    _write_json(out / "summary.json", summary)
+    write_json(out / "summary.json", summary)
     return summary
-
-
-def _write_json(path: Path, doc: dict) -> None:
-    """JSON to `path` through a temporary file and a rename."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(doc, f, indent=1)
-            f.write("\n")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)

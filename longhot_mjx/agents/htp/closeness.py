@@ -33,20 +33,18 @@ import dataclasses
 import functools
 import json
 import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any, Literal
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
-import orbax.checkpoint as ocp
 
 from longhot_mjx.agents.networks import ConvEncoder
 from longhot_mjx.config import config_from_dict, save_config_json
 from longhot_mjx.env.objectnav import CONTAINER_SLOT, GOAL_SLOT, NUM_TARGET_SLOTS
 from longhot_mjx.errors import CheckpointError, ConfigError, LongHotError
+from longhot_mjx.files import save_orbax, staged_folder
 from longhot_mjx.scenes.objects import TARGET_NAMES
 from longhot_mjx.training.checkpoint import _read_json, _restore
 
@@ -187,30 +185,13 @@ def save_closeness(
     `train_config` (a dataclass config, optional) is stored as train_config.json for provenance.
     """
     path = Path(path).absolute()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
-    try:
-        ckpt = ocp.StandardCheckpointer()
-        ckpt.save(tmp / "params", params)
-        ckpt.wait_until_finished()
-        # orbax's marker file records the absolute temporary path; the folder does not need it.
-        for marker in tmp.glob("*/commit_success.txt"):
-            marker.unlink()
+    with staged_folder(path) as tmp:
+        save_orbax(tmp, params=params)
         save_config_json(config, tmp / "closeness_config.json")
         if train_config is not None:
             save_config_json(train_config, tmp / "train_config.json")
         meta = {"format": FORMAT, "model": MODEL, "step": int(step)}
         (tmp / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
-        if path.exists():
-            old = path.with_name(f".{path.name}.old")
-            shutil.rmtree(old, ignore_errors=True)
-            os.replace(path, old)
-            os.replace(tmp, path)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, path)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     return path
 
 
