@@ -135,7 +135,7 @@ def test_drop_at_goal_delivers_and_a_failed_drop_recollects():
     sim = make_sim()
     sim.hand[:] = [1, 0, 1]
     sim.step()
-    sim.agent.pending = (DROP, sim.hand.copy(), sim.goal.copy())
+    sim.agent.pending = (DROP, sim.hand.copy(), sim.goal.copy(), sim.pose[:2].copy())
     sim.hand[:] = 0
     sim.goal[:] = [1, 0]
     assert sim.step().action == PICKUP and not sim.agent.excluded[GOAL]
@@ -151,6 +151,39 @@ def test_drop_at_goal_delivers_and_a_failed_drop_recollects():
     assert sim.step().action == PICKUP
     sim.hand[1] = 1
     assert sim.step().action != PICKUP
+
+
+def test_a_failed_drop_silences_the_goal_there_so_a_false_closeness_cannot_loop():
+    sim = make_sim()
+    sim.hand[:] = [1, 1, 0]
+    false_goal = {GOAL: 0.8}  # the predictor keeps scoring the goal close, but it is not within reach
+    assert sim.step(false_goal).action == DROP
+    sim.hand[:] = 0  # nothing delivered
+    assert sim.step(false_goal).action == PICKUP
+    sim.hand[0] = 1
+    assert sim.step(false_goal).action == PICKUP
+    sim.hand[1] = 1
+    # Hands full again, on the same spot, the same view: no second DROP; the goal stays undiscovered and
+    # the graph no longer stores it as close here.
+    for _ in range(20):
+        d = sim.step(false_goal)
+        assert d.action not in (DROP, PICKUP)
+        if np.hypot(*sim.pose[:2]) >= 0.9:
+            break
+    assert sim.agent.excluded[GOAL] and sim.agent.best_closeness()[GOAL] == 0.0
+    assert len(sim.agent.failed_drops) == 1
+    sim.pose[:2] = [1.5, 0.0]  # away from the failed spot a view above F_O^th counts again
+    assert sim.step(false_goal).action == DROP
+
+    sim = make_sim(failed_drop_radius=0.0)  # off: the old behaviour, the same spot drops again
+    sim.hand[:] = [1, 1, 0]
+    assert sim.step(false_goal).action == DROP
+    sim.hand[:] = 0
+    sim.step(false_goal)
+    sim.hand[0] = 1
+    sim.step(false_goal)
+    sim.hand[1] = 1
+    assert sim.step(false_goal).action == DROP
 
 
 def test_hands_empty_and_the_container_seen_picks_the_container_first():
@@ -220,6 +253,8 @@ def test_bad_observations_and_configs_raise():
         HTPConfig(closeness_threshold=1.5)
     with pytest.raises(ValueError, match="pick_drop_steps"):
         HTPConfig(pick_drop_steps=0)
+    with pytest.raises(ValueError, match="failed_drop_radius"):
+        HTPConfig(failed_drop_radius=-1.0)
 
 
 def test_estimate_centre_pushes_the_visible_surface_one_radius_back():

@@ -52,7 +52,10 @@ target, so the rules offered the container). A DROP empties the hands, the conta
 at the goal the held targets are delivered and, with targets left (a drop while revisiting), the
 container - now at the agent's feet - is picked straight back up; a DROP that delivered nothing puts the
 items down here, so the agent picks them up again and counts the goal as undiscovered until a new frame
-scores it above F_O^th.
+scores it above F_O^th. Such a drop also tells the agent that the goal is not within reach of that spot:
+within ``failed_drop_radius`` of it the goal's closeness is read as 0 for the rest of the episode (in the
+graph too), so a closeness predictor that keeps scoring a view of no goal above F_O^th cannot hold the
+agent in a drop / pick-up loop there.
 
 Object-nav (pluggable, `ObjectNav`): `DelegatedObjectNav` returns `DELEGATE`, the batch step then executes
 the PPO object-nav checkpoint's action for the target (computed inside jit, `evaluation.htp_step`);
@@ -159,6 +162,8 @@ class HTPConfig:
       passable_objects: plan and find frontiers on a map whose task objects are passable (see
         `PassableObjectsMap`), at their centres estimated from the colour detections, when given.
       object_clear_radius: metres around an object's estimated centre shown passable.
+      failed_drop_radius: within this many metres of a DROP that delivered nothing, the goal's closeness
+        is read as 0 (0: never).
       graph, map, planner, controller, frontier: the modules' configs.
     """
 
@@ -181,6 +186,7 @@ class HTPConfig:
     min_detection_pixels: int = 3
     passable_objects: bool = True
     object_clear_radius: float = 0.3
+    failed_drop_radius: float = 1.0
     graph: GraphConfig = dataclasses.field(default_factory=GraphConfig)
     map: MapConfig = dataclasses.field(default_factory=MapConfig)
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
@@ -208,6 +214,8 @@ class HTPConfig:
             )
         if self.frontier_switch_margin < 0:
             raise ValueError(f"frontier_switch_margin must be >= 0, got {self.frontier_switch_margin}")
+        if self.failed_drop_radius < 0:
+            raise ValueError(f"failed_drop_radius must be >= 0, got {self.failed_drop_radius}")
         if self.forward_step <= 0 or self.blacklist_radius < 0 or self.frontier_search_radius <= 0:
             raise ValueError("need forward_step > 0, frontier_search_radius > 0 and blacklist_radius >= 0")
         if self.sweep_radius is not None and not self.sweep_radius > 0:
@@ -488,7 +496,9 @@ class HTPAgent:
         self.revisit_excluded = np.zeros(NUM_OBJECTS, bool)
         self.task: HighLevelAction | None = None
         self.pick: _PickDrop | None = None
-        self.pending: tuple[int, np.ndarray, np.ndarray] | None = None  # (action, hand, goal) before it
+        # (action, hand, goal, xy) before the last PICKUP / DROP
+        self.pending: tuple[int, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.failed_drops: list[np.ndarray] = []  # where DROPs delivered nothing
         self.recollect = 0
         self.blacklist: list[np.ndarray] = []
         self.frontier_goal: np.ndarray | None = None
@@ -520,6 +530,7 @@ class HTPAgent:
         pose = np.asarray(obs.odometry, np.float64).reshape(-1)
         xy, yaw = pose[:2], float(pose[2])
         self.map.update(obs.depth, pose)
+        score = self._without_failed_drops(score, xy)
         if obs.collided:
             reach = cfg.forward_step + self.map.config.agent_radius
             self.nav_map.mark_obstacle(xy + reach * np.array([math.cos(yaw), math.sin(yaw)]))
@@ -543,7 +554,7 @@ class HTPAgent:
         if self.pick is not None:
             self.pick.nav_fresh = self.pick.nav_fresh and not self._nav_used
         if action in (PICKUP, DROP):
-            self.pending = (action, hand.copy(), goal.copy())
+            self.pending = (action, hand.copy(), goal.copy(), xy.copy())
         info.update(
             action=action,
             node_positions=self.graph.positions,
@@ -576,6 +587,14 @@ class HTPAgent:
         recent.append((*xy, int(action)))
         del recent[:-3]
         return action
+
+    def _without_failed_drops(self, score: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """`score` with the goal's closeness set to 0 within `failed_drop_radius` of a failed drop."""
+        r = self.config.failed_drop_radius
+        if r > 0 and any(float(np.hypot(*(xy - p))) < r for p in self.failed_drops):
+            score = score.copy()
+            score[GOAL] = 0.0
+        return score
 
     def _slot(self, obj: int) -> int:
         """The object-nav one-hot slot of object `obj` (colour indices, container, goal: the same ids)."""
@@ -648,7 +667,7 @@ class HTPAgent:
     def _check_outcome(self, hand: np.ndarray, goal: np.ndarray) -> int | None:
         """Judge last step's PICKUP / DROP; an action when items must be picked up again."""
         assert self.pending is not None
-        action, hand0, goal0 = self.pending
+        action, hand0, goal0, xy0 = self.pending
         self.pending = None
         k = len(self.target_colours)
         changed = not np.array_equal(hand, hand0)
@@ -670,12 +689,25 @@ class HTPAgent:
         if held_targets > 0 and delivered == 0:  # not at the goal: pick it all up again
             self.excluded[GOAL] = True
             self.recollect = dropped
+            self._forget_goal_near(xy0)
         elif hand0[k] and not goal.all():  # delivered (a revisit) with targets left: take the container back
-            self.recollect = 1
-        elif hand0[k] and not goal.all():  # the container lies at the agent's feet
             self.recollect = 1
         # `recollect` counts the PICKUPs still to emit, this one included.
         return PICKUP if self.recollect > 0 else None
+
+    def _forget_goal_near(self, xy: np.ndarray) -> None:
+        """Remember a failed drop at `xy`; zero the goal closeness stored at graph nodes near it."""
+        r = self.config.failed_drop_radius
+        if r <= 0:
+            return
+        self.failed_drops.append(np.asarray(xy, np.float64).copy())
+        table = self.graph.slot(CLOSENESS_SLOT)
+        near = np.nonzero(np.hypot(*(self.graph.positions - xy).T) < r)[0] if len(table) else []
+        d = self.graph.num_directions
+        for node in near:
+            rows = np.array(table[node], np.float32)
+            rows[:, GOAL] = 0.0
+            self.graph.write(CLOSENESS_SLOT, rows, int(node), np.arange(d))
 
     def _give_up(self) -> None:
         assert self.pick is not None
