@@ -117,3 +117,38 @@ def test_save_replaces_and_leaves_no_temp_files(saved, tmp_path):
     for f in p.rglob("*"):
         if f.is_file():
             assert str(tmp_path).encode() not in f.read_bytes(), f
+
+
+def test_policy_only_export_evaluates_alike_but_cannot_resume(saved, tmp_path):
+    from longhot_mjx.cli import main
+    from longhot_mjx.training.checkpoint import export_policy, read_checkpoint_info
+
+    path, params, _ = saved
+    out = export_policy(path, tmp_path / "policy")
+    assert sorted(p.name for p in out.iterdir()) == [
+        "env_config.json",
+        "meta.json",
+        "params",
+        "train_config.json",
+    ]
+    info = read_checkpoint_info(out)
+    assert not info.resumable and info.step == 7 and info.train_config == TRAIN and info.env_config == ENV
+    assert read_checkpoint_info(path).resumable
+    pol = load_policy(out)
+    assert jax.tree.all(jax.tree.map(lambda a, b: bool(np.array_equal(a, b)), pol.params, params))
+    with pytest.raises(CheckpointError, match="policy-only"):
+        load_train_state(out)
+    with pytest.raises(CheckpointError, match="onto the checkpoint itself"):
+        export_policy(path, path)
+    # A resumable checkpoint without its optimiser state is incomplete, not policy-only.
+    ck = broken_copy(saved, tmp_path / "x")
+    shutil.rmtree(ck / "opt_state")
+    with pytest.raises(CheckpointError, match="opt_state/ is missing"):
+        load_policy(ck)
+    # The command line: a run folder gives its newest checkpoint.
+    run = tmp_path / "run"
+    shutil.copytree(path, run / "checkpoints" / "update_00000007")
+    assert main(["export", "--checkpoint", str(run), "--out", str(tmp_path / "cli")]) == 0
+    assert not read_checkpoint_info(tmp_path / "cli").resumable
+    assert main(["export", "--checkpoint", str(tmp_path / "nowhere"), "--out", str(tmp_path / "y")]) == 2
+    assert not (tmp_path / "y").exists()

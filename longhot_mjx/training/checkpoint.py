@@ -6,7 +6,11 @@ A checkpoint is a folder:
   train_config.json   the full `TrainConfig` (`config.to_dict`)
   env_config.json     the full `EnvConfig` (`ObjectNavConfig` for the objectnav agent)
   params/             orbax: the network parameters
-  opt_state/          orbax: the optax state (for resuming)
+  opt_state/          orbax: the optax state (for resuming; absent from a policy-only checkpoint)
+
+A *policy-only* checkpoint (`export_policy`, ``longhot export``) drops the optimiser state: a third of the
+size, enough for evaluation and HTP, refused by `load_train_state` (a run cannot resume from it). Its
+meta.json says ``"resumable": false``.
 
 `save_checkpoint` writes everything into a temporary sibling folder and renames it into place, so a folder
 that exists is complete. `load_policy` rebuilds the network from the folder alone. Nothing is unpickled:
@@ -48,15 +52,19 @@ FILES = ("meta.json", "train_config.json", "env_config.json", "params", "opt_sta
 def save_checkpoint(
     path: str | os.PathLike,
     params: Any,
-    opt_state: Any,
+    opt_state: Any | None,
     step: int,
     train_config: TrainConfig,
     env_config: EnvConfig | ObjectNavConfig,
 ) -> Path:
-    """Write a checkpoint folder at `path` (replacing one that is there); returns its path."""
+    """Write a checkpoint folder at `path` (replacing one that is there); returns its path.
+
+    `opt_state` None writes a policy-only checkpoint (no ``opt_state/``, ``"resumable": false``).
+    """
     path = Path(path).absolute()
     with staged_folder(path) as tmp:
-        save_orbax(tmp, params=params, opt_state=opt_state)
+        arrays = {"params": params} if opt_state is None else {"params": params, "opt_state": opt_state}
+        save_orbax(tmp, **arrays)
         save_config_json(train_config, tmp / "train_config.json")
         save_config_json(env_config, tmp / "env_config.json")
         meta = {
@@ -64,6 +72,7 @@ def save_checkpoint(
             "agent": train_config.agent,
             "step": int(step),
             "env_steps": int(step) * train_config.num_envs * train_config.num_steps,
+            "resumable": opt_state is not None,
         }
         (tmp / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
     return path
@@ -91,6 +100,7 @@ class CheckpointInfo:
     env_steps: int
     train_config: TrainConfig
     env_config: EnvConfig | ObjectNavConfig
+    resumable: bool = True
 
 
 def read_checkpoint_info(path: str | os.PathLike, kind: str | None = None) -> CheckpointInfo:
@@ -98,10 +108,14 @@ def read_checkpoint_info(path: str | os.PathLike, kind: str | None = None) -> Ch
     path = Path(path).absolute()
     if not path.is_dir():
         raise CheckpointError(f"{path}: no checkpoint folder there")
-    for name in ("params", "opt_state"):
-        if not (path / name).is_dir():
-            raise CheckpointError(f"{path}: not a complete checkpoint, {name}/ is missing")
+    if not (path / "params").is_dir():
+        raise CheckpointError(f"{path}: not a complete checkpoint, params/ is missing")
     meta = _read_json(path / "meta.json")
+    resumable = meta.get("resumable", True)
+    if not isinstance(resumable, bool):
+        raise CheckpointError(f"{path}/meta.json: resumable must be true or false, got {resumable!r}")
+    if resumable and not (path / "opt_state").is_dir():
+        raise CheckpointError(f"{path}: not a complete checkpoint, opt_state/ is missing")
     if meta.get("format") != FORMAT:
         raise CheckpointError(
             f"{path}: checkpoint format {meta.get('format')!r}, this version reads {FORMAT}"
@@ -126,7 +140,7 @@ def read_checkpoint_info(path: str | os.PathLike, kind: str | None = None) -> Ch
     step = meta.get("step")
     if not isinstance(step, int) or step < 0:
         raise CheckpointError(f"{path}/meta.json: step must be a non-negative integer, got {step!r}")
-    return CheckpointInfo(path, agent, step, int(meta.get("env_steps", 0)), train, env)
+    return CheckpointInfo(path, agent, step, int(meta.get("env_steps", 0)), train, env, resumable)
 
 
 def _restore(path: Path, target: Any) -> Any:
@@ -153,6 +167,10 @@ def _param_template(info: CheckpointInfo) -> Any:
 def load_train_state(path: str | os.PathLike, kind: str | None = None) -> tuple[CheckpointInfo, Any, Any]:
     """(info, params, opt_state) of a checkpoint, for resuming a run."""
     info = read_checkpoint_info(path, kind)
+    if not info.resumable:
+        raise CheckpointError(
+            f"{info.path}: a policy-only checkpoint (no optimiser state); a run cannot resume from it"
+        )
     params_t = _param_template(info)
     params = _restore(info.path / "params", params_t)
     opt_t = jax.eval_shape(make_optimizer(info.train_config).init, params_t)
@@ -202,6 +220,15 @@ def load_policy(path: str | os.PathLike, kind: str | None = None) -> LoadedPolic
     info = read_checkpoint_info(path, kind)
     params = _restore(info.path / "params", _param_template(info))
     return LoadedPolicy(info, make_network(info.agent, info.train_config.network), params)
+
+
+def export_policy(src: str | os.PathLike, dst: str | os.PathLike) -> Path:
+    """Write the policy-only checkpoint of checkpoint `src` to `dst` (same parameters, step and configs)."""
+    pol = load_policy(src)
+    info = pol.info
+    if Path(dst).absolute() == info.path:
+        raise CheckpointError(f"{info.path}: export onto the checkpoint itself; choose another folder")
+    return save_checkpoint(dst, pol.params, None, info.step, info.train_config, info.env_config)
 
 
 def save_runner(
