@@ -29,17 +29,14 @@ from longhot_mjx.agents.htp.closeness import (
 from longhot_mjx.env.pool import FAR, build_pool
 from longhot_mjx.errors import CheckpointError, ConfigError
 from longhot_mjx.render.camera import CameraConfig
+from longhot_mjx.training.closeness_frames import SamplingConfig, frame_at, navigable_boxes, sample_frames
 from longhot_mjx.training.supervised import (
     ClosenessTrainConfig,
-    SamplingConfig,
     closeness_loss,
     constant_baseline_loss,
     evaluate_closeness,
-    frame_at,
     load_closeness_train_config,
     make_closeness_train,
-    navigable_boxes,
-    sample_frames,
 )
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "train" / "closeness.yaml"

@@ -32,7 +32,7 @@ from longhot_mjx.evaluation.evaluate import RECORD_KEYS
 from longhot_mjx.evaluation.htp import RunStats, evaluate_htp_pool
 from longhot_mjx.render.camera import LIGHT_AMBIENT, CameraConfig
 from longhot_mjx.scenes import objects
-from longhot_mjx.training.supervised import SamplingConfig, frame_at
+from longhot_mjx.training.closeness_frames import SamplingConfig, frame_at
 
 ORACLE_COLOUR = "htp-nearest-frontier-oracle-closeness-colour-nav"
 COLOURS = [3, 5]  # the two targets of the hand-made observations

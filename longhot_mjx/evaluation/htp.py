@@ -178,7 +178,8 @@ def _check_images(what: str, resolution: int, max_depth: float, config: EnvConfi
         )
 
 
-def _observation(out: dict[str, np.ndarray], j: int) -> HTPObservation:
+def host_observation(out: dict[str, np.ndarray], j: int) -> HTPObservation:
+    """The `HTPObservation` of row `j` of a batch step's host outputs (`evaluation.htp_step.HOST_KEYS`)."""
     det = out.get("detections")
     return HTPObservation(
         depth=out["depth"][j],
@@ -194,7 +195,8 @@ def _observation(out: dict[str, np.ndarray], j: int) -> HTPObservation:
 _OBS_KEYS = ("depth", "odometry", "hand", "goal_state", "closeness", "collided", "detections")
 
 
-def _make_agent(htp_config: HTPConfig, colour_nav: bool) -> HTPAgent:
+def make_agent(htp_config: HTPConfig, colour_nav: bool) -> HTPAgent:
+    """One world's `HTPAgent`: colour object-nav, or delegation to the batch step's object-nav policy."""
     return HTPAgent(htp_config, ColourObjectNav(htp_config.min_detection_pixels) if colour_nav else None)
 
 
@@ -202,7 +204,7 @@ class _Agents:
     """The agents of some slots, stepped in this process: `submit` steps them, `collect` returns decisions."""
 
     def __init__(self, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool):
-        self.agents = {int(s): _make_agent(htp_config, colour_nav) for s in slots}
+        self.agents = {int(s): make_agent(htp_config, colour_nav) for s in slots}
         self._done: list[tuple[int, int, bool]] = []
 
     def reset(self, slot: int, colours: np.ndarray) -> None:
@@ -221,7 +223,7 @@ class _Agents:
 def _step_agents(agents: dict[int, HTPAgent], slots: Sequence[int], obs: dict[str, np.ndarray]):
     out = []
     for j, s in enumerate(slots):
-        d = agents[int(s)].step(_observation(obs, j))
+        d = agents[int(s)].step(host_observation(obs, j))
         out.append((d.action, d.nav_target, d.nav_reset))
     return out
 

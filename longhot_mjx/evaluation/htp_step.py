@@ -17,7 +17,7 @@ world's next RGB-D once, and returns what the agents read (`HOST_KEYS`):
 
 Sources of closeness (`StepSpec.closeness`): a `ClosenessConfig` means the F_O network (its parameters in
 ``params["closeness"]``, `agents.htp.closeness.predict`); None means the *oracle*, the training labels of
-`training.supervised.frame_at` for this very frame: the frame is rendered by `frame_at` itself on a
+`training.closeness_frames.frame_at` for this very frame: the frame is rendered by `frame_at` itself on a
 one-episode view of the pool that holds the world's current object positions (a target dropped away from
 its start stands where it was dropped), with held and delivered targets and a held container hidden, so the
 agent sees exactly the frame that was labelled.
@@ -63,7 +63,7 @@ from longhot_mjx.render import raycast
 from longhot_mjx.render.camera import LIGHT_AMBIENT, LIGHT_DIFFUSE, CameraConfig
 from longhot_mjx.render.pooled import render_scene
 from longhot_mjx.scenes import objects
-from longhot_mjx.training.supervised import SamplingConfig, frame_at
+from longhot_mjx.training.closeness_frames import SamplingConfig, frame_at
 
 HOST_KEYS = ("depth", "odometry", "hand", "goal_state", "collided", "closeness", "executed", "done", "step")
 #: Largest residual (colour units in [0, 1]) of a pixel counted for an object colour.
@@ -172,7 +172,7 @@ def oracle_frame(
     pool: EpisodePool, world: WorldState, spec: StepSpec
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """(rgb uint8 (R, R, 3), depth float32 (R, R), closeness labels float32 (10,)) of `world`'s view,
-    through `training.supervised.frame_at` on a one-episode pool with the world's object positions."""
+    through `training.closeness_frames.frame_at` on a one-episode pool with the world's object positions."""
     ep = world.episode
     one = jax.tree.map(lambda a: a[ep][None], pool)
     one = one.replace(targets=world.target_pos[None], container=world.container_pos[None])

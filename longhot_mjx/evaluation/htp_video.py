@@ -43,10 +43,10 @@ from longhot_mjx.errors import ConfigError, LongHotError
 from longhot_mjx.evaluation.evaluate import RECORD_KEYS
 from longhot_mjx.evaluation.htp import (
     HTPSetup,
-    _make_agent,
-    _observation,
     evaluate_htp_episodes,
+    host_observation,
     htp_config_for,
+    make_agent,
     make_setup,
 )
 from longhot_mjx.evaluation.htp_step import init_batch, step_batch
@@ -271,7 +271,7 @@ def run_htp_episode(
     htp_config = htp_config or htp_config_for(config)
     spec, params = setup.spec, setup.params
     e = index if evaluation_index is None else int(evaluation_index)
-    agent = _make_agent(htp_config, setup.method.colour_nav)
+    agent = make_agent(htp_config, setup.method.colour_nav)
     agent.reset(np.asarray(pool.target_color)[index])
     recorder = None
     if out_dir is not None:
@@ -301,7 +301,7 @@ def run_htp_episode(
                 actions.append(int(out["executed"][0]))
             if bool(out["done"][0]):
                 break
-            d = agent.step(_observation(out, 0))
+            d = agent.step(host_observation(out, 0))
             if d.action == DELEGATE and spec.nav is None:
                 raise ConfigError("an agent delegated to object-nav but the method has no object-nav network")
             decisions.append(int(d.action))

@@ -9,7 +9,7 @@ Outputs (`NUM_OUTPUTS` = K_MAX + 2 = 10 per frame, in the order of the object-na
 The label of an object is ``max(1 - d / label_range, 0)`` (label_range 5 m) when it is in the scene and
 seen in the frame, 0 otherwise (picked, delivered, not in the episode, out of view, hidden behind a wall,
 or farther than 5 m); ``d`` is the planar distance from the agent to the object's centre (see
-`longhot_mjx.training.supervised` for why). Closeness ``F_O^th = 0.7`` is then ``d = 1.5 m``, the pickup
+`longhot_mjx.training.closeness_frames` for why). Closeness ``F_O^th = 0.7`` is then ``d = 1.5 m``, the pickup
 radius R.
 
 Network (jittable, flax linen): rgb / 255 and depth / max_depth stacked as 4 channels, the ReLU CNN of
