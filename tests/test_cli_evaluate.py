@@ -112,11 +112,20 @@ def test_evaluate_rejects_bad_input(tmp_path, capsys):
         cli.main(["evaluate", "--method", "nope", "--split", "test", "--out", str(tmp_path)])
 
 
-def test_demo_writes_pictures_and_metrics(tmp_path):
-    assert cli.main(["demo", "--out", str(tmp_path), "--episodes", "2", "--workers", "1"]) == 0
+def test_demo_writes_pictures_and_metrics(tmp_path, capsys):
+    argv = ["demo", "--out", str(tmp_path), "--episodes", "2", "--htp-episodes", "1", "--workers", "1"]
+    assert cli.main(argv) == 0
     for name in ("topdown.png", "rgb.png", "depth.png"):
         assert (tmp_path / "episode_0" / name).stat().st_size > 0
     check_doc(read(tmp_path / "metrics.json"), "scripted", 2)
+    htp = read(tmp_path / "htp" / "metrics.json")  # HTP with the shipped F_O checkpoint
+    check_doc(htp, "htp-nearest-frontier-colour-nav", 1)
+    assert htp["htp"]["closeness"]["checkpoint"].endswith("closeness_cpu")
+    assert "htp-nearest-frontier-colour-nav" in capsys.readouterr().out
+    assert cli.main([*argv[:-4], "--htp-episodes", "3"]) == 2  # more than the episodes
+    missing = ["--closeness", str(tmp_path / "none")]
+    assert cli.main(["demo", "--out", str(tmp_path / "x"), "--episodes", "1", *missing]) == 2
+    assert "no closeness checkpoint" in capsys.readouterr().err
 
 
 @pytest.mark.slow

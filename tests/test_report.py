@@ -56,3 +56,16 @@ def test_report_entry_point_writes_the_file(tmp_path, capsys):
     assert text.startswith("# Standard\n\nWhy.\n\n| | Method |") and "| 1 | NoMap | 10 |" in text
     assert main(["--out", str(out), "--title", "x", "nolabel"]) == 2
     assert "LABEL=METRICS_JSON" in capsys.readouterr().err
+
+
+def test_console_table_columns_line_up_for_long_method_names():
+    from longhot_mjx.evaluation.evaluate import format_table
+
+    lines = format_table([doc("htp-nearest-frontier-colour-nav", 0.875), doc("scripted", 1.0)]).splitlines()
+    assert len({len(line) for line in lines}) == 1  # header, rule and rows all as wide
+    col = lines[0].index("Success") + len("Success")  # right-aligned: cells end under their header
+    assert lines[2][:col].endswith("87.5 [43.8,100.0]") and lines[3][:col].endswith("100.0 [50.0,100.0]")
+    assert lines[2].startswith("htp-nearest-frontier-colour-nav ") and lines[3].split()[:2] == [
+        "scripted",
+        "10",
+    ]

@@ -130,7 +130,8 @@ def format_table(docs: Sequence[dict[str, Any]]) -> str:
     """A paper-style table: mean and [95% CI] per metric; percentages except Energy (a ratio)."""
     names = ("Success", "Progress", "SPL", "PPL", "Energy", "Picked")
     width = 21
-    header = f"{'Method':<22}{'N':>6}  " + "".join(f"{n:>{width}}" for n in names)
+    mw = max([22, *(len(d["method"]) + 2 for d in docs)])
+    header = f"{'Method':<{mw}}{'N':>6}  " + "".join(f"{n:>{width}}" for n in names)
     lines = [header, "-" * len(header)]
     for d in docs:
         cells = []
@@ -138,7 +139,7 @@ def format_table(docs: Sequence[dict[str, Any]]) -> str:
             m, (lo, hi) = d[k]["mean"], d[k]["ci95"]
             scale, fmt = (1.0, ".2f") if k == "energy" else (100.0, ".1f")
             cells.append(f"{scale * m:{fmt}} [{scale * lo:{fmt}},{scale * hi:{fmt}}]")
-        lines.append(f"{d['method']:<22}{d['episodes']:>6}  " + "".join(f"{c:>{width}}" for c in cells))
+        lines.append(f"{d['method']:<{mw}}{d['episodes']:>6}  " + "".join(f"{c:>{width}}" for c in cells))
     return "\n".join(lines)
 
 
