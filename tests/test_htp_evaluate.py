@@ -104,3 +104,39 @@ def test_evaluate_command_runs_htp_and_is_deterministic(tmp_path, capsys):
     assert a["env_config"]["early_termination"] and a["env_config"]["max_steps"] == 30
     assert "Success" in capsys.readouterr().out
     assert set(HTP_METHODS) >= {"htp-nearest-frontier", ORACLE_COLOUR}
+
+
+class AlwaysDelegate:
+    """An agent that hands every step to the object-nav policy (whose sampling is keyed by episode index)."""
+
+    def reset(self, colours):
+        pass
+
+    def step(self, obs):
+        from longhot_mjx.agents.htp.agent import HTPDecision
+
+        return HTPDecision(action=DELEGATE, nav_target=1, nav_reset=False, info={})
+
+
+def test_pooling_episodes_in_chunks_changes_no_record(tmp_path, monkeypatch):
+    import longhot_mjx.evaluation.htp as htp
+    from longhot_mjx.agents.networks import NetworkConfig, random_params
+    from longhot_mjx.env.objectnav import ObjectNavConfig
+    from longhot_mjx.training.checkpoint import save_checkpoint
+    from longhot_mjx.training.ppo import TrainConfig
+
+    monkeypatch.setattr(htp, "make_agent", lambda config, colour_nav: AlwaysDelegate())
+    net = NetworkConfig(hidden_size=8, visual_features=8, state_features=8, action_embedding=8)
+    train = TrainConfig(agent="objectnav", network=net, num_envs=4, num_steps=8, total_env_steps=320)
+    params = random_params("objectnav", net, ObjectNavConfig(), seed=2)
+    nav = save_checkpoint(tmp_path / "nav", params, None, 1, train, ObjectNavConfig())
+    episodes = [tiny_episode(episode_id=f"t{i}") for i in range(3)]  # alike: only the keys tell them apart
+    config = EnvConfig(num_objects=3, collision="analytic", max_steps=30)
+    method = "htp-nearest-frontier-oracle-closeness"
+    run = lambda n: htp.evaluate_htp_episodes(  # noqa: E731
+        method, episodes, config, checkpoint=str(nav), batch_size=2, pool_episodes=n
+    )["records"]
+    whole = run(256)
+    assert [r["episode_id"] for r in whole] == ["t0", "t1", "t2"]
+    assert len({r["g_pl"] for r in whole}) == 3  # each episode's own sampled actions
+    assert run(1) == whole and run(2) == whole

@@ -203,3 +203,30 @@ def test_mp4_writer_is_atomic(tmp_path):
     with pytest.raises(LongHotError, match="at least one frame"):
         Mp4Writer(tmp_path / "empty.mp4").close()
     assert not (tmp_path / "empty.mp4").exists()
+
+
+def test_pooling_episodes_in_chunks_changes_no_record(monkeypatch, tmp_path):
+    from longhot_mjx.evaluation.evaluate import evaluate_episodes, pool_chunks
+
+    assert pool_chunks(5, 2) == [(0, 2), (2, 4), (4, 5)]
+    assert pool_chunks(5, 3, multiple=2) == [(0, 2), (2, 4), (4, 5)]  # whole batches
+    assert pool_chunks(5, 1, multiple=2) == [(0, 2), (2, 4), (4, 5)]  # at least one batch
+    with pytest.raises(LongHotError, match="pool_episodes"):
+        pool_chunks(5, 0)
+    monkeypatch.setitem(METHODS, "random", seeing_random_policy)
+    episodes = [
+        tiny_episode(episode_id=f"tiny-{i}", start_position=[1.5 + 0.5 * i, 4.0], start_yaw=0.7 * i)
+        for i in range(5)
+    ]
+    config = EnvConfig(num_objects=3, max_steps=20, collision="analytic")
+    run = lambda n, **kw: evaluate_episodes(
+        "random", episodes, config, batch_size=2, seed=3, pool_episodes=n, **kw
+    )  # noqa: E731
+    whole = run(256)["records"]
+    assert [r["episode_id"] for r in whole] == [e.episode_id for e in episodes]
+    assert len({r["g_pl"] for r in whole}) > 1  # the worlds differ: a key mix-up would show
+    assert run(2)["records"] == whole and run(3)["records"] == whole
+    doc = run(2, videos=2, video_dir=tmp_path / "v")  # recorded in the first chunk's pool
+    assert doc["records"] == whole and all(v["matches_evaluation"] for v in doc["videos"])
+    with pytest.raises(LongHotError, match="pooled at once"):
+        run(2, videos=3, video_dir=tmp_path / "w")

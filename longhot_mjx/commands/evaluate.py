@@ -51,6 +51,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--batch", type=_positive, default=256, help="worlds stepped together")
     parser.add_argument("--workers", type=_positive, default=2, help="host processes for episodes and fields")
+    parser.add_argument(
+        "--pool-episodes",
+        type=_positive,
+        default=256,
+        help="episodes held in memory at once (a large-scene one takes ~8 MB); results do not depend on it",
+    )
     parser.add_argument("--out", required=True, help="output folder for metrics.json")
     parser.add_argument(
         "--video",
@@ -106,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
         source=source,
         videos=args.video,
         video_dir=Path(args.out) / "videos",
+        pool_episodes=args.pool_episodes,
     )
     doc["env_config"] = dataclasses.asdict(config)
     doc["command"] = shlex.join(["longhot", *getattr(args, "_argv", [])])

@@ -23,6 +23,7 @@ from longhot_mjx.env.metrics import METRIC_NAMES, aggregate
 from longhot_mjx.env.pool import EpisodePool, build_pool
 from longhot_mjx.env.transport import TransportEnv
 from longhot_mjx.env.wrappers import VmapWrapper
+from longhot_mjx.errors import ConfigError
 from longhot_mjx.evaluation.methods import Policy, make_policy
 from longhot_mjx.files import write_json  # noqa: F401 (re-exported: commands write metrics.json with it)
 
@@ -78,6 +79,19 @@ def make_rollout(
     return policy, VmapWrapper(TransportEnv(pool, config))
 
 
+#: Episodes held in one episode pool by `evaluate_episodes` (a large-scene episode's fields take ~8 MB).
+POOL_EPISODES = 256
+
+
+def pool_chunks(size: int, pool_episodes: int, multiple: int = 1) -> list[tuple[int, int]]:
+    """(start, stop) of consecutive chunks of `size` episodes, each at most `pool_episodes` long (rounded
+    down to a multiple of `multiple`, at least one `multiple`)."""
+    if pool_episodes < 1:
+        raise ConfigError(f"pool_episodes must be >= 1, got {pool_episodes}")
+    step = max(pool_episodes // multiple, 1) * multiple
+    return [(a, min(a + step, size)) for a in range(0, size, step)]
+
+
 def evaluate_pool(
     method: str,
     pool: EpisodePool,
@@ -85,12 +99,18 @@ def evaluate_pool(
     checkpoint: str | None = None,
     batch_size: int = 256,
     seed: int = 0,
+    batches: Sequence[tuple[np.ndarray, int, jax.Array]] | None = None,
 ) -> list[dict[str, Any]]:
-    """Per-episode records of `method` on every episode of `pool`."""
+    """Per-episode records of `method` on every episode of `pool`.
+
+    `batches`: the (pool indices, real count, key) to run instead of `batch_schedule(pool.size,
+    batch_size, seed)` (`evaluate_episodes` passes its share of a longer schedule for each pool chunk).
+    """
     policy, env = make_rollout(method, pool, config, checkpoint)
     run = jax.jit(lambda eps, key: rollout_batch(env, policy, eps, key))
     records: list[dict[str, Any]] = []
-    for idx, real, sub in batch_schedule(pool.size, batch_size, seed):
+    schedule = batch_schedule(pool.size, batch_size, seed) if batches is None else batches
+    for idx, real, sub in schedule:
         out = jax.device_get(run(jnp.asarray(idx, jnp.int32), sub))
         for j, ep in enumerate(idx[:real]):
             rec: dict[str, Any] = {"episode_id": pool.episode_ids[ep], "scene_id": pool.scene_ids[ep]}
@@ -155,8 +175,12 @@ def evaluate_episodes(
     source: dict[str, Any] | None = None,
     videos: int = 0,
     video_dir: str | Path | None = None,
+    pool_episodes: int = POOL_EPISODES,
 ) -> dict[str, Any]:
     """Build the pool of `episodes`, evaluate `method` on it and return the metrics document.
+
+    Episodes are pooled `pool_episodes` at a time (rounded to whole batches; the records do not depend on
+    it, the batches and their keys being those of one pool of all the episodes).
 
     With `videos` = V > 0, the first V episodes are also recorded as videos into `video_dir`
     (`evaluation.video.write_episode_videos`), listed under the document's ``"videos"``; ``"seconds"``
@@ -166,12 +190,25 @@ def evaluate_episodes(
 
     check_video_request(videos, len(episodes), video_dir)
     t0 = time.perf_counter()
-    pool = build_pool(episodes, workers=workers)
-    records = evaluate_pool(method, pool, config, checkpoint=checkpoint, batch_size=batch_size, seed=seed)
+    n = len(episodes)
+    schedule = list(batch_schedule(n, batch_size, seed))
+    b = min(batch_size, n)
+    records: list[dict[str, Any]] = []
+    chunks = pool_chunks(n, pool_episodes, b)
+    if videos > chunks[0][1]:
+        raise ConfigError(f"--video {videos} is more than the {chunks[0][1]} episodes pooled at once")
+    for start, stop in chunks:
+        pool = build_pool(episodes[start:stop], workers=workers)
+        m = stop - start
+        # This chunk's batches of the whole schedule, with its keys; indices local, padding within it.
+        mine = [((idx - start) % m, real, key) for idx, real, key in schedule if start <= idx[0] < stop]
+        records += evaluate_pool(method, pool, config, checkpoint=checkpoint, batches=mine)
     doc = summarize(
         method, records, config, checkpoint=checkpoint, source=source, seconds=time.perf_counter() - t0
     )
-    if videos:
+    if videos:  # recorded in the first chunk's pool: its batches are the evaluation's first ones
+        if len(chunks) > 1:
+            pool = build_pool(episodes[: chunks[0][1]], workers=workers)
         doc["videos"] = write_episode_videos(
             method,
             pool,

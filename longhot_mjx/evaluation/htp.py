@@ -50,7 +50,7 @@ from longhot_mjx.agents.htp.astar import ControllerConfig
 from longhot_mjx.env.config import TURN_LEFT, EnvConfig
 from longhot_mjx.env.pool import EpisodePool, build_pool
 from longhot_mjx.errors import CheckpointError, ConfigError
-from longhot_mjx.evaluation.evaluate import RECORD_KEYS, summarize
+from longhot_mjx.evaluation.evaluate import POOL_EPISODES, RECORD_KEYS, pool_chunks, summarize
 from longhot_mjx.evaluation.htp_step import StepSpec, init_batch, step_batch
 
 
@@ -332,6 +332,7 @@ def evaluate_htp_pool(
     setup: HTPSetup | None = None,
     stats: RunStats | None = None,
     processes: int = 0,
+    index_offset: int = 0,
 ) -> list[dict[str, Any]]:
     """Per-episode records (as `evaluation.evaluate.evaluate_pool`'s) of HTP method `method` on `pool`.
 
@@ -341,6 +342,8 @@ def evaluate_htp_pool(
       stats: filled with the run's counts and timings if given.
       processes: worker processes that step a share of the agents beside this one (slot ``s`` goes to
         process ``s % (processes + 1)``, 0 being this one); the records do not depend on it.
+      index_offset: pool episode ``e`` is episode ``index_offset + e`` of the evaluation (keys its
+        object-nav sampling), for a pool that holds a later part of the evaluated episodes.
     """
     if pool.num_objects != config.num_objects:
         raise ConfigError(
@@ -363,13 +366,16 @@ def evaluate_htp_pool(
         hosts += workers
         for w in workers:
             w.wait_ready()
-        return _run(pool, spec, params, hosts, b, groups, seed, stats if stats is not None else RunStats())
+        stats = stats if stats is not None else RunStats()
+        return _run(pool, spec, params, hosts, b, groups, seed, stats, index_offset)
     finally:
         for h in hosts:
             h.close()
 
 
-def _run(pool, spec, params, hosts, b: int, groups: int, seed: int, stats: RunStats) -> list[dict[str, Any]]:
+def _run(
+    pool, spec, params, hosts, b: int, groups: int, seed: int, stats: RunStats, offset: int = 0
+) -> list[dict[str, Any]]:
     """The loop of `evaluate_htp_pool` over `hosts` (agents of slot ``s`` in ``hosts[s % len(hosts)]``)."""
     owners = len(hosts)
     n = pool.size
@@ -382,7 +388,7 @@ def _run(pool, spec, params, hosts, b: int, groups: int, seed: int, stats: RunSt
     grps = [_Group(slots=p, episode=p.copy()) for p in parts]
     for g in grps:
         idx = jnp.asarray(g.slots, jnp.int32)
-        g.batch, g.out = init_batch(spec, pool, params, idx, idx)
+        g.batch, g.out = init_batch(spec, pool, params, idx, idx + offset)
         for s in g.slots:
             hosts[s % owners].reset(s, colours[s])
     next_episode = b
@@ -447,7 +453,7 @@ def _run(pool, spec, params, hosts, b: int, groups: int, seed: int, stats: RunSt
                 jnp.asarray(nav_reset),
                 jnp.asarray(reset),
                 jnp.asarray(reset_ep),
-                jnp.asarray(reset_ep),
+                jnp.asarray(reset_ep + offset),
                 key,
             )
             stats.dispatch_seconds += time.perf_counter() - t0
@@ -472,28 +478,34 @@ def evaluate_htp_episodes(
     source: dict[str, Any] | None = None,
     videos: int = 0,
     video_dir: str | Path | None = None,
+    pool_episodes: int = POOL_EPISODES,
 ) -> dict[str, Any]:
     """Build the pool of `episodes`, evaluate HTP method `method` and return the metrics document
-    (`evaluation.evaluate.summarize`'s, plus the HTP config and where closeness and object-nav came from)."""
+    (`evaluation.evaluate.summarize`'s, plus the HTP config and where closeness and object-nav came from).
+
+    Episodes are pooled `pool_episodes` at a time; the records do not depend on it (an episode's keys
+    come from its index in `episodes`)."""
     if videos:
         raise ConfigError("episode videos (--video) are not available for HTP methods yet")
     setup = make_setup(method, config, checkpoint, closeness)
     htp_config = htp_config or htp_config_for(config)
     t0 = time.perf_counter()
-    pool = build_pool(episodes, workers=workers)
     stats = RunStats()
-    records = evaluate_htp_pool(
-        method,
-        pool,
-        config,
-        batch_size=batch_size,
-        seed=seed,
-        groups=groups,
-        htp_config=htp_config,
-        setup=setup,
-        stats=stats,
-        processes=processes,
-    )
+    records: list[dict[str, Any]] = []
+    for start, stop in pool_chunks(len(episodes), pool_episodes):
+        records += evaluate_htp_pool(
+            method,
+            build_pool(episodes[start:stop], workers=workers),
+            config,
+            batch_size=batch_size,
+            seed=seed,
+            groups=groups,
+            htp_config=htp_config,
+            setup=setup,
+            stats=stats,
+            processes=processes,
+            index_offset=start,
+        )
     doc = summarize(
         method, records, config, checkpoint=checkpoint, source=source, seconds=time.perf_counter() - t0
     )
@@ -502,7 +514,7 @@ def evaluate_htp_episodes(
         "config": dataclasses.asdict(htp_config),
         "agent_steps": stats.agent_steps,
         "agent_steps_per_second": round(stats.agent_steps_per_second, 1),
-        "batch": min(batch_size, pool.size),
+        "batch": min(batch_size, len(episodes)),
         "groups": groups,
         "processes": processes,
     }

@@ -40,7 +40,7 @@ from longhot_mjx.env.config import ACTION_NAMES, EnvConfig
 from longhot_mjx.env.pool import EpisodePool, build_pool
 from longhot_mjx.env.rules import DELIVERED, HELD, IN_SCENE
 from longhot_mjx.errors import ConfigError, LongHotError
-from longhot_mjx.evaluation.evaluate import RECORD_KEYS
+from longhot_mjx.evaluation.evaluate import POOL_EPISODES, RECORD_KEYS
 from longhot_mjx.evaluation.htp import (
     HTPSetup,
     evaluate_htp_episodes,
@@ -379,6 +379,7 @@ def evaluate_htp_with_videos(
     videos: int = 0,
     video_dir: str | os.PathLike | None = None,
     still_every: int = STILL_EVERY,
+    pool_episodes: int = POOL_EPISODES,
 ) -> dict[str, Any]:
     """`evaluate_htp_episodes`'s metrics document, plus videos of the first `videos` episodes in
     `video_dir` (``doc["videos"]``: per video ``episode_id``, ``index``, ``file``, ``frames``, ``stills``,
@@ -397,6 +398,7 @@ def evaluate_htp_with_videos(
         processes=processes,
         htp_config=htp_config,
         source=source,
+        pool_episodes=pool_episodes,
     )
     if not videos:
         return doc
