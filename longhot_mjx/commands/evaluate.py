@@ -19,6 +19,7 @@ HELP = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from longhot_mjx.evaluation.evaluate import POOL_EPISODES
     from longhot_mjx.evaluation.htp import HTP_METHODS
     from longhot_mjx.evaluation.methods import METHODS
 
@@ -54,7 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--pool-episodes",
         type=_positive,
-        default=256,
+        default=POOL_EPISODES,
         help="episodes held in memory at once (a large-scene one takes ~8 MB); results do not depend on it",
     )
     parser.add_argument("--out", required=True, help="output folder for metrics.json")

@@ -8,9 +8,9 @@ A checkpoint is a folder:
   params/             orbax: the network parameters
   opt_state/          orbax: the optax state (for resuming; absent from a policy-only checkpoint)
 
-A *policy-only* checkpoint (`export_policy`, ``longhot export``) drops the optimiser state: a third of the
-size, enough for evaluation and HTP, refused by `load_train_state` (a run cannot resume from it). Its
-meta.json says ``"resumable": false``.
+A *policy-only* checkpoint (`export_policy`, ``longhot export``) drops the optimiser state (Adam's two
+moments, as many arrays again as the parameters, twice over): enough for evaluation and HTP, refused by
+`load_train_state` (a run cannot resume from it). Its meta.json says ``"resumable": false``.
 
 `save_checkpoint` writes everything into a temporary sibling folder and renames it into place, so a folder
 that exists is complete. `load_policy` rebuilds the network from the folder alone. Nothing is unpickled:
@@ -46,7 +46,6 @@ from longhot_mjx.files import save_orbax, staged_folder
 from longhot_mjx.training.ppo import RunnerState, TrainConfig, Trainer, make_optimizer
 
 FORMAT = 1
-FILES = ("meta.json", "train_config.json", "env_config.json", "params", "opt_state")
 
 
 def save_checkpoint(
