@@ -152,3 +152,19 @@ def test_policy_only_export_evaluates_alike_but_cannot_resume(saved, tmp_path):
     assert not read_checkpoint_info(tmp_path / "cli").resumable
     assert main(["export", "--checkpoint", str(tmp_path / "nowhere"), "--out", str(tmp_path / "y")]) == 2
     assert not (tmp_path / "y").exists()
+
+
+def test_checkpoint_written_on_other_devices_loads_here(saved, tmp_path):
+    """Orbax records the writer's devices; a GPU-written (or multi-device) checkpoint loads on this CPU."""
+    path, params, opt_state = saved
+    dst = broken_copy(saved, tmp_path)
+    for name in ("params", "opt_state"):
+        sharding_file = dst / name / "_sharding"
+        table = json.loads(sharding_file.read_text())
+        assert table, "orbax wrote no sharding metadata to rewrite"
+        gpu = json.dumps({"sharding_type": "SingleDeviceSharding", "device_str": "cuda:0"})
+        sharding_file.write_text(json.dumps({key: gpu for key in table}))
+    pol = load_policy(dst)
+    assert jax.tree.all(jax.tree.map(lambda a, b: bool(np.array_equal(a, b)), pol.params, params))
+    _, _, o2 = load_train_state(dst)
+    assert jax.tree.all(jax.tree.map(lambda a, b: bool(np.array_equal(a, b)), o2, opt_state))

@@ -77,7 +77,8 @@ def save_checkpoint(
     return path
 
 
-def _read_json(path: Path) -> dict[str, Any]:
+def read_checkpoint_json(path: Path) -> dict[str, Any]:
+    """The JSON object in a checkpoint file; `CheckpointError` if missing or corrupt (host-only)."""
     if not path.is_file():
         raise CheckpointError(f"{path.parent}: not a checkpoint, {path.name} is missing")
     try:
@@ -109,7 +110,7 @@ def read_checkpoint_info(path: str | os.PathLike, kind: str | None = None) -> Ch
         raise CheckpointError(f"{path}: no checkpoint folder there")
     if not (path / "params").is_dir():
         raise CheckpointError(f"{path}: not a complete checkpoint, params/ is missing")
-    meta = _read_json(path / "meta.json")
+    meta = read_checkpoint_json(path / "meta.json")
     resumable = meta.get("resumable", True)
     if not isinstance(resumable, bool):
         raise CheckpointError(f"{path}/meta.json: resumable must be true or false, got {resumable!r}")
@@ -126,10 +127,12 @@ def read_checkpoint_info(path: str | os.PathLike, kind: str | None = None) -> Ch
         raise CheckpointError(f"{path}: checkpoint holds a {agent!r} agent, not {kind!r}")
     try:
         train = config_from_dict(
-            TrainConfig, _read_json(path / "train_config.json"), str(path / "train_config.json")
+            TrainConfig, read_checkpoint_json(path / "train_config.json"), str(path / "train_config.json")
         )
         env_cls = ObjectNavConfig if agent == "objectnav" else EnvConfig
-        env = config_from_dict(env_cls, _read_json(path / "env_config.json"), str(path / "env_config.json"))
+        env = config_from_dict(
+            env_cls, read_checkpoint_json(path / "env_config.json"), str(path / "env_config.json")
+        )
     except LongHotError as err:
         raise CheckpointError(f"{path}: mismatched checkpoint config ({err})") from err
     if train.agent != agent:
@@ -142,8 +145,16 @@ def read_checkpoint_info(path: str | os.PathLike, kind: str | None = None) -> Ch
     return CheckpointInfo(path, agent, step, int(meta.get("env_steps", 0)), train, env, resumable)
 
 
-def _restore(path: Path, target: Any) -> Any:
-    abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(jnp.shape(x), jnp.result_type(x)), target)
+def restore_arrays(path: Path, target: Any) -> Any:
+    """The orbax pytree at `path`, checked against `target`'s structure, shapes and dtypes (host-only).
+
+    The arrays land on this process's first device whatever devices wrote them, so a checkpoint saved on
+    a GPU (or over several devices) loads on a CPU and the other way round.
+    """
+    device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+    abstract = jax.tree.map(
+        lambda x: jax.ShapeDtypeStruct(jnp.shape(x), jnp.result_type(x), sharding=device), target
+    )
     try:
         restored = ocp.StandardCheckpointer().restore(path, abstract)
     except Exception as err:  # orbax raises many kinds for unreadable or mismatched arrays
@@ -171,9 +182,9 @@ def load_train_state(path: str | os.PathLike, kind: str | None = None) -> tuple[
             f"{info.path}: a policy-only checkpoint (no optimiser state); a run cannot resume from it"
         )
     params_t = _param_template(info)
-    params = _restore(info.path / "params", params_t)
+    params = restore_arrays(info.path / "params", params_t)
     opt_t = jax.eval_shape(make_optimizer(info.train_config).init, params_t)
-    return info, params, _restore(info.path / "opt_state", opt_t)
+    return info, params, restore_arrays(info.path / "opt_state", opt_t)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -217,7 +228,7 @@ def _jitted_apply(network: ActorCritic):
 def load_policy(path: str | os.PathLike, kind: str | None = None) -> LoadedPolicy:
     """Rebuild the agent of the checkpoint at `path` from the folder alone (`kind`: expected agent)."""
     info = read_checkpoint_info(path, kind)
-    params = _restore(info.path / "params", _param_template(info))
+    params = restore_arrays(info.path / "params", _param_template(info))
     return LoadedPolicy(info, make_network(info.agent, info.train_config.network), params)
 
 

@@ -46,7 +46,7 @@ from longhot_mjx.env.objectnav import CONTAINER_SLOT, GOAL_SLOT, NUM_TARGET_SLOT
 from longhot_mjx.errors import CheckpointError, ConfigError, LongHotError
 from longhot_mjx.files import save_orbax, staged_folder
 from longhot_mjx.scenes.objects import TARGET_NAMES
-from longhot_mjx.training.checkpoint import _read_json, _restore
+from longhot_mjx.training.checkpoint import read_checkpoint_json, restore_arrays
 
 #: Scores per frame: the K_MAX palette colours, the container, the goal.
 NUM_OUTPUTS = NUM_TARGET_SLOTS
@@ -202,7 +202,7 @@ def read_closeness_config(path: str | os.PathLike) -> tuple[ClosenessConfig, int
         raise CheckpointError(f"{path}: no checkpoint folder there")
     if not (path / "params").is_dir():
         raise CheckpointError(f"{path}: not a complete checkpoint, params/ is missing")
-    meta = _read_json(path / "meta.json")
+    meta = read_checkpoint_json(path / "meta.json")
     if meta.get("model") != MODEL:
         raise CheckpointError(f"{path}/meta.json: holds model {meta.get('model')!r}, not {MODEL!r}")
     if meta.get("format") != FORMAT:
@@ -213,7 +213,7 @@ def read_closeness_config(path: str | os.PathLike) -> tuple[ClosenessConfig, int
     if isinstance(step, bool) or not isinstance(step, int) or step < 0:
         raise CheckpointError(f"{path}/meta.json: step must be a non-negative integer, got {step!r}")
     file = path / "closeness_config.json"
-    data = _read_json(file)
+    data = read_checkpoint_json(file)
     try:
         config = config_from_dict(ClosenessConfig, data, str(file))
     except LongHotError as err:
@@ -226,7 +226,7 @@ def load_closeness(path: str | os.PathLike) -> LoadedCloseness:
     path = Path(path).absolute()
     config, step = read_closeness_config(path)
     template = jax.eval_shape(lambda k: init_closeness(config, k), jax.random.PRNGKey(0))
-    params = _restore(path / "params", template)
+    params = restore_arrays(path / "params", template)
     return LoadedCloseness(path, config, step, params)
 
 
