@@ -37,7 +37,7 @@ def test_oracle_map_is_agent_centred_and_heading_up():
         episode=dict(start_position=[1.75, 3.25], start_yaw=0.0, container=[2.5, 4.0], goal=[6.5, 1.5]),
     )
     m = np.asarray(env.reset_to(0).obs["map"])
-    assert m.shape == (S, S, 2) and m.dtype == np.int32
+    assert m.shape == (S, S, 2) and m.dtype == np.uint8
     assert m[cell(0.25, 0.25)][0] == MAP_FREE  # (2.0, 3.5), next to the agent
     assert m[cell(2.25, -1.25)][0] == MAP_OBSTACLE  # (4.0, 2.0): inside the partition, south of the door
     assert m[cell(2.25, -0.25)][0] == MAP_FREE  # (4.0, 3.0): in the doorway

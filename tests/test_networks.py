@@ -39,7 +39,7 @@ def random_obs(kind: str, env: EnvConfig, t: int, b: int, seed: int = 0) -> dict
         maps = [rng.integers(0, 3, (t, b, s, s, 1))]
         if kind == "oraclemap_occ_obj":
             maps.append(rng.integers(0, 11, (t, b, s, s, 1)))
-        obs["map"] = np.concatenate(maps, axis=-1).astype(np.int32)
+        obs["map"] = np.concatenate(maps, axis=-1).astype(np.uint8)
     return {key: jnp.asarray(v) for key, v in obs.items()}
 
 

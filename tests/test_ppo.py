@@ -86,6 +86,22 @@ def test_update_is_deterministic_and_steppable(trainer):
     assert not np.array_equal(jax.tree.leaves(a1.params)[0], jax.tree.leaves(c1.params)[0])
 
 
+def test_gradient_microbatches_give_the_same_update(trainer):
+    """Summing each minibatch's gradient over 2 slices of its worlds is the same update (to float error)."""
+    micro = make_train(dataclasses.replace(trainer.config, grad_microbatches=2), trainer.env.unwrapped)
+    a, ma = trainer.update(trainer.init(jax.random.PRNGKey(5)))
+    b, mb = micro.update(micro.init(jax.random.PRNGKey(5)))
+    for x, y in zip(jax.tree.leaves(a.params), jax.tree.leaves(b.params), strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-4, atol=1e-6)
+    for key in ("loss", "policy_loss", "value_loss", "entropy", "grad_norm"):
+        np.testing.assert_allclose(float(ma[key]), float(mb[key]), rtol=1e-4, atol=1e-6)
+    assert not np.array_equal(
+        jax.tree.leaves(a.params)[0], jax.tree.leaves(trainer.init(jax.random.PRNGKey(5)).params)[0]
+    )
+    with pytest.raises(ValueError, match="grad_microbatches"):
+        dataclasses.replace(trainer.config, grad_microbatches=3)
+
+
 @pytest.mark.parametrize("name", ["nomap", "oraclemap_occ", "oraclemap_occ_obj", "objectnav"])
 def test_train_configs_load(name):
     cfg = load_train_config(CONFIGS / f"{name}.yaml")

@@ -21,6 +21,9 @@ update_epochs: 2
 # MultiON uses 4 minibatches of a 16-world batch; with 2,048 worlds, 16 minibatches of 128 worlds keep
 # 32 gradient steps per 262K-step update.
 num_minibatches: 16
+# The map encoder's activations of a 128-world minibatch overflowed an 80 GB H100 (a 35 GB buffer for
+# Occ+Obj): each minibatch's gradient is summed over 4 slices of 32 worlds, the same update.
+grad_microbatches: 4
 lr: 2.5e-4
 anneal_lr: true
 clip_eps: 0.2

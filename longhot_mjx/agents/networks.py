@@ -196,7 +196,7 @@ def observation_spec(kind: str, env: EnvConfig | ObjectNavConfig) -> dict[str, j
     spec["goal_state"] = jax.ShapeDtypeStruct((k,), jnp.float32)
     if kind != "nomap":
         channels = 1 if kind == "oraclemap_occ" else 2
-        spec["map"] = jax.ShapeDtypeStruct((env.map_size, env.map_size, channels), jnp.int32)
+        spec["map"] = jax.ShapeDtypeStruct((env.map_size, env.map_size, channels), jnp.uint8)
     return spec
 
 

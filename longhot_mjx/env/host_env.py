@@ -211,9 +211,9 @@ class HostTransportEnv(gym.Env):
             high = [MAP_OBSTACLE] + ([MAP_OBJECT_CLASSES - 1] if cfg.oracle_map == "occ_obj" else [])
             s = cfg.map_size
             space["map"] = spaces.Box(
-                np.zeros((s, s, len(high)), np.int32),
-                np.broadcast_to(np.asarray(high, np.int32), (s, s, len(high))).copy(),
-                dtype=np.int32,
+                np.zeros((s, s, len(high)), np.uint8),
+                np.broadcast_to(np.asarray(high, np.uint8), (s, s, len(high))).copy(),
+                dtype=np.uint8,
             )
         return spaces.Dict(space)
 

@@ -55,7 +55,9 @@ def oracle_map(
     extent: float,
     with_objects: bool,
 ) -> jnp.ndarray:
-    """int32 (size, size, 1 or 2) agent-centred map: occupancy classes (+ object classes).
+    """uint8 (size, size, 1 or 2) agent-centred map: occupancy classes (+ object classes).
+
+    uint8 keeps a PPO rollout's maps at a quarter of int32's size (K_MAX + 3 classes fit easily).
 
     `navigable` is the pool's (P, H, W) array (indexed by the world's episode), `grid_shape` int (2,) the
     (rows, columns) of the episode's own grid: cells beyond it (the pool's padding, or beyond the pool's
@@ -72,7 +74,7 @@ def oracle_map(
     )
     c = cell_of(pts, origin, cell_size, (h, w))
     free = navigable[world.episode, c[..., 0], c[..., 1]]
-    occ = jnp.where(inside, jnp.where(free, MAP_FREE, MAP_OBSTACLE), MAP_OUTSIDE).astype(jnp.int32)
+    occ = jnp.where(inside, jnp.where(free, MAP_FREE, MAP_OBSTACLE), MAP_OUTSIDE).astype(jnp.uint8)
     if not with_objects:
         return occ[..., None]
     k = world.target_pos.shape[0]
@@ -80,7 +82,7 @@ def oracle_map(
     present = jnp.concatenate(
         [world.target_status == IN_SCENE, ~world.container_held[None], jnp.ones((1,), bool)]
     )
-    labels = jnp.concatenate([1 + jnp.arange(k), jnp.array([MAP_CONTAINER, MAP_GOAL])]).astype(jnp.int32)
+    labels = jnp.concatenate([1 + jnp.arange(k), jnp.array([MAP_CONTAINER, MAP_GOAL])]).astype(jnp.uint8)
     # A cell shows an object when its centre lies within the object's radius (at least half a map cell).
     radius = jnp.maximum(OBJECT_RADIUS, 0.5 * extent / size * jnp.sqrt(2.0))
     d = jnp.linalg.norm(pts[:, :, None, :] - centres[None, None], axis=-1)  # (S, S, K + 2)
@@ -88,5 +90,5 @@ def oracle_map(
     # Nearest present object wins; the goal is last so targets on top of it stay visible.
     d = jnp.where(hit, d, jnp.inf)
     nearest = jnp.argmin(d, axis=-1)
-    obj = jnp.where(jnp.any(hit, axis=-1), labels[nearest], MAP_NO_OBJECT)
+    obj = jnp.where(jnp.any(hit, axis=-1), labels[nearest], jnp.uint8(MAP_NO_OBJECT))
     return jnp.stack([occ, obj], axis=-1)

@@ -30,6 +30,7 @@ Host code: `train`, `load_train_config`, `load_task_config`, `build_env`. Jittab
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -91,14 +92,25 @@ class TrainConfig:
     #: Unroll the epoch x minibatch loops: XLA:CPU runs convolution gradients inside a while loop about
     #: 8x slower (measured), at the price of a longer compile; scan (False) compiles faster.
     unroll_minibatches: bool = False
+    #: Each minibatch's gradient summed over this many equal slices of its worlds (`lax.scan`): the same
+    #: update (advantages normalised over the whole minibatch) in 1/grad_microbatches of the activation
+    #: memory, for agents whose minibatch does not fit the device (the oracle maps at 2,048 worlds).
+    grad_microbatches: int = 1
 
     def __post_init__(self) -> None:
-        for name in ("num_envs", "num_steps", "total_env_steps", "update_epochs", "num_minibatches"):
+        names = ("num_envs", "num_steps", "total_env_steps", "update_epochs", "num_minibatches")
+        for name in (*names, "grad_microbatches"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.num_envs % self.num_minibatches:
             raise ValueError(
                 f"num_envs ({self.num_envs}) must be a multiple of num_minibatches ({self.num_minibatches})"
+            )
+        per_minibatch = self.num_envs // self.num_minibatches
+        if per_minibatch % self.grad_microbatches:
+            raise ValueError(
+                f"a minibatch's worlds (num_envs / num_minibatches = {per_minibatch}) "
+                f"must be a multiple of grad_microbatches ({self.grad_microbatches})"
             )
         if self.total_env_steps < self.num_envs * self.num_steps:
             raise ValueError(
@@ -243,6 +255,20 @@ def _check_devices(config: TrainConfig, devices: Sequence[jax.Device] | None) ->
     return devices
 
 
+def _with_pool(env: Env, fn: Callable[..., Any]) -> Callable[..., Any]:
+    """`fn(*args)` as `f(pool, *args)`: while `fn` is traced, `env.pool` is the traced `pool` argument."""
+
+    def bound(pool: Any, *args: Any) -> Any:
+        saved = env.pool
+        env.pool = pool
+        try:
+            return fn(*args)
+        finally:
+            env.pool = saved
+
+    return bound
+
+
 def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | None = None) -> Trainer:
     """A `Trainer` of `config.agent` on `env` (one unbatched world: `TransportEnv`; batched here), its
     worlds split over `devices` (default: all local devices; see the module docstring)."""
@@ -307,6 +333,8 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
         )
         return runner, tr
 
+    k_micro = config.grad_microbatches
+
     def loss_fn(params, carry0, batch: Transition, adv, ret, clip_eps):
         _, logits, values = net.apply(params, carry0, batch.obs, batch.resets)
         return ppo_loss(
@@ -321,10 +349,49 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
             config.vf_coef,
             config.ent_coef,
             config.clip_value,
-            config.normalize_advantages,
+            config.normalize_advantages and k_micro == 1,
         )
 
-    grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
+    value_and_grad = jax.value_and_grad(loss_fn, has_aux=True)
+
+    def grad_fn(params, carry0, batch: Transition, adv, ret, clip_eps):
+        """`value_and_grad` of the minibatch (G worlds on axis 1, carry0 on axis 0), as the mean over
+        `grad_microbatches` slices of worlds c, c + k, c + 2k, ... (each device keeps its own worlds)."""
+        if k_micro == 1:
+            return value_and_grad(params, carry0, batch, adv, ret, clip_eps)
+        if config.normalize_advantages:
+            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+
+        def part(x: jnp.ndarray, c: jnp.ndarray, axis: int) -> jnp.ndarray:
+            g = x.shape[axis]
+            x = x.reshape(x.shape[:axis] + (g // k_micro, k_micro) + x.shape[axis + 1 :])
+            return jnp.take(x, c, axis=axis + 1)
+
+        def micro(total, c):
+            out = value_and_grad(
+                params,
+                jax.tree.map(lambda x: part(x, c, 0), carry0),
+                jax.tree.map(lambda x: part(x, c, 1), batch),
+                part(adv, c, 1),
+                part(ret, c, 1),
+                clip_eps,
+            )
+            return jax.tree.map(jnp.add, total, out), None
+
+        zero = jax.tree.map(
+            lambda x: jnp.zeros(x.shape, x.dtype),
+            jax.eval_shape(
+                value_and_grad,
+                params,
+                jax.tree.map(lambda x: part(x, 0, 0), carry0),
+                jax.tree.map(lambda x: part(x, 0, 1), batch),
+                part(adv, 0, 1),
+                part(ret, 0, 1),
+                clip_eps,
+            ),
+        )
+        total, _ = jax.lax.scan(micro, zero, jnp.arange(k_micro))
+        return jax.tree.map(lambda x: x / k_micro, total)
 
     def update(runner: RunnerState) -> tuple[RunnerState, dict[str, jnp.ndarray]]:
         carry0 = runner.carry
@@ -402,8 +469,19 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
         rng=replicated,
         update=replicated,
     )
-    init_jit = jax.jit(init, in_shardings=replicated, out_shardings=runner_sharding)
-    update_jit = jax.jit(update, in_shardings=(runner_sharding,), out_shardings=(runner_sharding, replicated))
+    # The episode pool (hundreds of MB to GB of fields for 1,000 episodes) goes in as an argument rather
+    # than as constants baked into the programs: XLA copies captured constants into every executable,
+    # which slows compilation and doubles their device memory.
+    base = benv.unwrapped
+    pool = jax.device_put(base.pool, replicated)
+    init_jit = jax.jit(
+        _with_pool(base, init), in_shardings=(replicated, replicated), out_shardings=runner_sharding
+    )
+    update_jit = jax.jit(
+        _with_pool(base, update),
+        in_shardings=(replicated, runner_sharding),
+        out_shardings=(runner_sharding, replicated),
+    )
 
     def train_scan(rng: jax.Array) -> tuple[RunnerState, dict[str, jnp.ndarray]]:
         return jax.lax.scan(lambda r, _: update(r), init(rng), None, config.num_updates)
@@ -412,8 +490,8 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
         config=config,
         network=net,
         env=benv,
-        init=init_jit,
-        update=update_jit,
+        init=functools.partial(init_jit, pool),
+        update=functools.partial(update_jit, pool),
         train_scan=train_scan,
         devices=tuple(devices),
         runner_sharding=runner_sharding,
