@@ -121,11 +121,18 @@ def test_demo_writes_pictures_and_metrics(tmp_path, capsys):
     htp = read(tmp_path / "htp" / "metrics.json")  # HTP with the shipped F_O checkpoint
     check_doc(htp, "htp-nearest-frontier-colour-nav", 1)
     assert htp["htp"]["closeness"]["checkpoint"].endswith("closeness_cpu")
-    assert "htp-nearest-frontier-colour-nav" in capsys.readouterr().out
+    flat = read(tmp_path / "nomap" / "metrics.json")  # the shipped GPU-trained NoMap policy
+    check_doc(flat, "nomap", 2)
+    assert flat["checkpoint"].endswith("nomap")
+    printed = capsys.readouterr().out
+    assert "htp-nearest-frontier-colour-nav" in printed and "nomap" in printed
     assert cli.main([*argv[:-4], "--htp-episodes", "3"]) == 2  # more than the episodes
     missing = ["--closeness", str(tmp_path / "none")]
     assert cli.main(["demo", "--out", str(tmp_path / "x"), "--episodes", "1", *missing]) == 2
     assert "no closeness checkpoint" in capsys.readouterr().err
+    missing = ["--checkpoint", str(tmp_path / "none")]
+    assert cli.main(["demo", "--out", str(tmp_path / "y"), "--episodes", "1", *missing]) == 2
+    assert "no NoMap checkpoint" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -3,8 +3,9 @@
 Samples a small default test set and draws its first episode, then evaluates, in the batched environment,
 HTP-NearestFrontier with the shipped object-closeness checkpoint (``checkpoints/closeness_cpu``, F_O trained
 on frames of the training scenes) and colour object-nav on the first ``--htp-episodes`` of them, and the
-scripted ground-truth agent on all of them, printing one metrics table. Writes ``OUT/episodes/``,
-``OUT/episode_0/``, ``OUT/metrics.json`` (scripted) and ``OUT/htp/metrics.json``.
+shipped NoMap policy (``checkpoints/nomap``, PPO on the GPU) and the scripted ground-truth agent on all of
+them, printing one metrics table. Writes ``OUT/episodes/``, ``OUT/episode_0/``, ``OUT/metrics.json``
+(scripted), ``OUT/nomap/metrics.json`` and ``OUT/htp/metrics.json``.
 """
 
 from __future__ import annotations
@@ -17,19 +18,24 @@ from longhot_mjx.commands.generate import _positive
 NAME = "demo"
 HELP = (
     "Generate a small default test set, draw its first episode and print the metrics of HTP with the "
-    "shipped closeness checkpoint and of the scripted agent."
+    "shipped closeness checkpoint, of the shipped NoMap policy and of the scripted agent."
 )
 #: HTP method of the demo: learned F_O (the shipped checkpoint), colour object-nav.
 HTP_METHOD = "htp-nearest-frontier-colour-nav"
 SHIPPED_CLOSENESS = Path("checkpoints") / "closeness_cpu"
+SHIPPED_NOMAP = Path("checkpoints") / "nomap"
+
+
+def shipped(path: Path) -> Path:
+    """A shipped checkpoint: under the working directory, else beside the package (a clone)."""
+    if path.is_dir():
+        return path
+    return Path(__file__).resolve().parents[2] / path
 
 
 def shipped_closeness() -> Path:
-    """The shipped F_O checkpoint: under the working directory, else beside the package (a clone)."""
-    here = SHIPPED_CLOSENESS
-    if here.is_dir():
-        return here
-    return Path(__file__).resolve().parents[2] / SHIPPED_CLOSENESS
+    """The shipped F_O checkpoint (see `shipped`)."""
+    return shipped(SHIPPED_CLOSENESS)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -45,6 +51,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--closeness",
         default=None,
         help="F_O checkpoint for HTP (default: the shipped checkpoints/closeness_cpu)",
+    )
+    parser.add_argument(
+        "--checkpoint",
+        default=None,
+        help="NoMap checkpoint evaluated on every episode (default: the shipped checkpoints/nomap; "
+        "'none': skip)",
     )
     parser.add_argument("--workers", type=_positive, default=2, help="host processes")
 
@@ -67,6 +79,13 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(
             f"{closeness}: no closeness checkpoint there; pass --closeness DIR or --htp-episodes 0"
         )
+    nomap = None
+    if args.checkpoint != "none":
+        nomap = Path(args.checkpoint) if args.checkpoint is not None else shipped(SHIPPED_NOMAP)
+        if not nomap.is_dir():
+            raise ConfigError(
+                f"{nomap}: no NoMap checkpoint there; pass --checkpoint DIR or --checkpoint none"
+            )
     out = Path(args.out)
     config = load_env_config()
     episodes = sample_episodes("test", "default", args.episodes, 4, 0, args.workers)
@@ -92,6 +111,18 @@ def run(args: argparse.Namespace) -> int:
         )
         write_json(out / "htp" / "metrics.json", htp)
         docs.append(htp)
+    if nomap is not None:
+        print(f"NoMap from {nomap} on {len(episodes)} episodes ...", flush=True)
+        flat = evaluate_episodes(
+            "nomap",
+            episodes,
+            config,
+            checkpoint=str(nomap),
+            workers=args.workers,
+            source={"episodes_file": str(path)},
+        )
+        write_json(out / "nomap" / "metrics.json", flat)
+        docs.append(flat)
     doc = evaluate_episodes(
         "scripted", episodes, config, workers=args.workers, source={"episodes_file": str(path)}
     )
@@ -100,7 +131,8 @@ def run(args: argparse.Namespace) -> int:
     print(format_table(docs))
     for d in docs:
         print(f"{d['method']}: {d['episodes']} episodes in {d['seconds']:.1f} s on {d['device']}")
-    print(
-        f"wrote {out / 'metrics.json'}" + (f", {out / 'htp' / 'metrics.json'}" if args.htp_episodes else "")
-    )
+    written = [out / "metrics.json"]
+    written += [out / "nomap" / "metrics.json"] if nomap is not None else []
+    written += [out / "htp" / "metrics.json"] if args.htp_episodes else []
+    print("wrote " + ", ".join(map(str, written)))
     return 0
