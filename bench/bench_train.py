@@ -5,7 +5,10 @@ updates after a first, compiling one; each timed update ends when its metrics re
 num_envs x num_steps / (median update time). Printed and appended as JSON lines with the device and commit.
 
     python bench/bench_train.py --config configs/train/nomap.yaml --worlds 1024 2048 4096 [--updates 3]
-        [--episodes 200] [--workers 16] [--out results.jsonl] [KEY=VALUE ...]
+        [--episodes 200] [--workers 16] [--out results.jsonl] [--memory] [KEY=VALUE ...]
+
+With ``--memory`` each update is only compiled and XLA's memory analysis of it reported (bytes of arguments,
+outputs and temporaries), e.g. to size ``grad_microbatches`` for a device.
 """
 
 from __future__ import annotations
@@ -31,6 +34,11 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=200, help="episodes in the pool")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", default=None)
+    ap.add_argument(
+        "--memory",
+        action="store_true",
+        help="only compile each update and report XLA's memory analysis (arguments, temporaries)",
+    )
     args = ap.parse_args()
 
     base = load_train_config(args.config, [*args.overrides, f"num_episodes={args.episodes}"])
@@ -39,6 +47,9 @@ def main() -> None:
         minibatches = max(1, min(base.num_minibatches, worlds // 128))
         cfg = dataclasses.replace(base, num_envs=worlds, num_minibatches=minibatches)
         trainer = make_train(cfg, env)
+        if args.memory:
+            report(args.out, memory_row(cfg, trainer))
+            continue
         runner = trainer.init(jax.random.PRNGKey(0))
         t0 = time.perf_counter()
         runner, m = trainer.update(runner)
@@ -72,10 +83,39 @@ def main() -> None:
             f"first {compile_s:.1f} s) on {row['device']}",
             flush=True,
         )
-        if args.out:
-            with open(args.out, "a") as f:
-                f.write(json.dumps(row) + "\n")
+        report(args.out, row)
         del trainer, runner
+
+
+def memory_row(cfg, trainer) -> dict:
+    """XLA's memory analysis of one update of `cfg` (compiled, not run), printed."""
+    mem = trainer.update_memory()
+    row = {
+        "bench": "train_memory",
+        "agent": cfg.agent,
+        "worlds": cfg.num_envs,
+        "num_steps": cfg.num_steps,
+        "num_minibatches": cfg.num_minibatches,
+        "grad_microbatches": cfg.grad_microbatches,
+        **{f"{k}_bytes": v for k, v in mem.items()},
+        "devices": len(trainer.devices),
+        "device": provenance.device(),
+        "commit": provenance.commit(),
+    }
+    print(
+        f"{cfg.agent} {cfg.num_envs} worlds, {cfg.num_minibatches} minibatches x {cfg.grad_microbatches} "
+        f"gradient slices: temporaries {mem['temporaries'] / 2**30:.2f} GiB, arguments "
+        f"{mem['arguments'] / 2**30:.2f} GiB on {row['device']}",
+        flush=True,
+    )
+    return row
+
+
+def report(out: str | None, row: dict) -> None:
+    """Append `row` to the JSON-lines file `out` (if given)."""
+    if out:
+        with open(out, "a") as f:
+            f.write(json.dumps(row) + "\n")
 
 
 if __name__ == "__main__":

@@ -187,6 +187,20 @@ class Trainer:
     #: The devices the worlds are split over and the layout of a `RunnerState` on them.
     devices: tuple[jax.Device, ...] = ()
     runner_sharding: Any = None
+    #: The jitted update taking (pool, runner) and the episode pool on the devices (`update_memory`).
+    update_program: Any = None
+    pool: Any = None
+
+    def update_memory(self) -> dict[str, int]:
+        """XLA's memory analysis of the compiled `update` in bytes: ``arguments``, ``outputs`` and
+        ``temporaries`` (compiles without running; host)."""
+        runner = jax.eval_shape(self.init, jax.random.PRNGKey(0))
+        stats = self.update_program.lower(self.pool, runner).compile().memory_analysis()
+        return {
+            "arguments": int(stats.argument_size_in_bytes),
+            "outputs": int(stats.output_size_in_bytes),
+            "temporaries": int(stats.temp_size_in_bytes),
+        }
 
     def train(
         self,
@@ -495,6 +509,8 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
         train_scan=train_scan,
         devices=tuple(devices),
         runner_sharding=runner_sharding,
+        update_program=update_jit,
+        pool=pool,
     )
 
 
