@@ -8,7 +8,7 @@ import sys
 
 # Each entry names a module of `longhot_mjx.commands` that defines `NAME`, `HELP`,
 # `add_arguments(parser)` and `run(args) -> int`.
-COMMANDS: tuple[str, ...] = ("demo", "generate", "show", "train", "evaluate", "export")
+COMMANDS: tuple[str, ...] = ("demo", "generate", "show", "train", "evaluate", "merge", "export")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -150,3 +150,41 @@ def test_scripted_evaluation_reproduces_the_committed_numbers(tmp_path):
     for k in METRIC_NAMES:
         assert doc[k] == committed[k], k
     assert doc["env_config"] == committed["env_config"]
+
+
+def test_ranges_evaluated_apart_merge_into_the_whole_run(tmp_path, capsys):
+    """Parts of an evaluation (`--range`) give the whole run's records; `longhot merge` joins them."""
+    from pathlib import Path
+
+    nomap = Path(__file__).resolve().parents[1] / "checkpoints" / "nomap"  # samples its actions: keys matter
+    argv = ["evaluate", "--method", "nomap", "--checkpoint", str(nomap), "--split", "test", "--episodes", "6"]
+    argv += ["--workers", "1", "--batch", "2", "--set", "max_steps=40", "--seed", "3"]
+    assert cli.main([*argv, "--out", str(tmp_path / "whole")]) == 0
+    assert cli.main([*argv, "--range", "0:2", "--out", str(tmp_path / "a")]) == 0
+    assert cli.main([*argv, "--range", "2:6", "--out", str(tmp_path / "b")]) == 0
+    whole, b = read(tmp_path / "whole" / "metrics.json"), read(tmp_path / "b" / "metrics.json")
+    assert b["source"]["range"] == [2, 6] and b["source"]["of"] == 6 and b["episodes"] == 4
+    assert b["records"] == whole["records"][2:]
+    parts = [str(tmp_path / "b"), str(tmp_path / "a")]  # any order
+    assert cli.main(["merge", *parts, "--out", str(tmp_path / "merged")]) == 0
+    merged = read(tmp_path / "merged" / "metrics.json")
+    assert merged["records"] == whole["records"] and merged["source"] == whole["source"]
+    assert all(merged[k] == whole[k] for k in METRIC_NAMES)
+    assert [p["range"] for p in merged["parts"]] == [[0, 2], [2, 6]]
+    assert "nomap" in capsys.readouterr().out
+    # A range off the batches, a part missing, a part twice, parts of different evaluations: refused.
+    assert cli.main([*argv, "--range", "1:3", "--out", str(tmp_path / "c")]) == 2
+    assert "multiples of the batch size 2" in capsys.readouterr().err
+    assert cli.main(["merge", str(tmp_path / "b"), "--out", str(tmp_path / "m")]) == 2
+    assert "leaves episodes 0:2 out" in capsys.readouterr().err
+    assert cli.main(["merge", *parts, str(tmp_path / "a"), "--out", str(tmp_path / "m")]) == 2
+    assert "overlaps" in capsys.readouterr().err
+    assert cli.main(["merge", str(tmp_path / "whole"), "--out", str(tmp_path / "m")]) == 2
+    assert "not a part of an evaluation" in capsys.readouterr().err
+    other = read(tmp_path / "a" / "metrics.json")
+    other["method"] = "scripted"
+    (tmp_path / "o").mkdir()
+    (tmp_path / "o" / "metrics.json").write_text(json.dumps(other))
+    assert cli.main(["merge", str(tmp_path / "o"), str(tmp_path / "b"), "--out", str(tmp_path / "m")]) == 2
+    assert "method differs" in capsys.readouterr().err
+    assert not (tmp_path / "m").exists()  # nothing written by a refused merge

@@ -140,3 +140,13 @@ def test_pooling_episodes_in_chunks_changes_no_record(tmp_path, monkeypatch):
     assert [r["episode_id"] for r in whole] == ["t0", "t1", "t2"]
     assert len({r["g_pl"] for r in whole}) == 3  # each episode's own sampled actions
     assert run(1) == whole and run(2) == whole
+    # Parts evaluated apart (`--range`) keep each episode's keys; merged they are the whole run.
+    from longhot_mjx.evaluation.merge import merge_docs
+
+    part = lambda a, b: htp.evaluate_htp_episodes(  # noqa: E731
+        method, episodes, config, checkpoint=str(nav), batch_size=2, episode_range=(a, b)
+    )
+    tail, head = part(1, 3), part(0, 1)
+    assert tail["records"] == whole[1:] and tail["source"]["range"] == [1, 3]
+    merged = merge_docs([tail, head])
+    assert merged["records"] == whole and merged["htp"]["agent_steps"] == 3 * 30

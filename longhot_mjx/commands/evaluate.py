@@ -58,6 +58,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=POOL_EPISODES,
         help="episodes held in memory at once (a large-scene one takes ~8 MB); results do not depend on it",
     )
+    parser.add_argument(
+        "--range",
+        type=_episode_range,
+        default=None,
+        metavar="START:STOP",
+        help="run only episodes START..STOP-1 of the set, as the whole evaluation runs them (flat methods: "
+        "multiples of --batch); `longhot merge` joins the parts",
+    )
     parser.add_argument("--out", required=True, help="output folder for metrics.json")
     parser.add_argument(
         "--video",
@@ -67,6 +75,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="also write videos of the first K episodes to OUT/videos/episode_XXXX.mp4 "
         "(htp-*: htp_episode_XXXX.mp4 and PNG stills)",
     )
+
+
+def _episode_range(text: str) -> tuple[int, int]:
+    start, sep, stop = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        return int(start), int(stop)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected START:STOP (two integers), got {text!r}") from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -114,6 +132,7 @@ def run(args: argparse.Namespace) -> int:
         videos=args.video,
         video_dir=Path(args.out) / "videos",
         pool_episodes=args.pool_episodes,
+        episode_range=args.range,
     )
     doc["env_config"] = dataclasses.asdict(config)
     doc["command"] = shlex.join(["longhot", *getattr(args, "_argv", [])])

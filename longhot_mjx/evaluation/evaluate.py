@@ -92,6 +92,26 @@ def pool_chunks(size: int, pool_episodes: int, multiple: int = 1) -> list[tuple[
     return [(a, min(a + step, size)) for a in range(0, size, step)]
 
 
+def check_range(size: int, episode_range: tuple[int, int] | None, multiple: int = 1) -> tuple[int, int]:
+    """(start, stop) of the episodes to run of an evaluation of `size` (all of them for None).
+
+    A part of an evaluation gives the records that the whole evaluation gives its episodes only if its
+    batches are the whole's: `start` and (unless it is `size`) `stop` must be multiples of `multiple`
+    (the batch size of a flat method; 1 for HTP, whose keys are per episode).
+    """
+    if episode_range is None:
+        return 0, size
+    start, stop = episode_range
+    if not 0 <= start < stop <= size:
+        raise ConfigError(f"episode range {start}:{stop} is not within the {size} episodes (0:{size})")
+    if start % multiple or (stop != size and stop % multiple):
+        raise ConfigError(
+            f"episode range {start}:{stop}: start and stop (unless it is the last episode, {size}) must be "
+            f"multiples of the batch size {multiple}, so that its batches are those of the whole evaluation"
+        )
+    return start, stop
+
+
 def evaluate_pool(
     method: str,
     pool: EpisodePool,
@@ -146,6 +166,15 @@ def summarize(
     return doc
 
 
+def with_range(source: dict[str, Any] | None, size: int, episode_range: tuple[int, int] | None) -> dict:
+    """`source` with ``"range": [start, stop]`` and ``"of": size`` when only a part of it ran."""
+    source = dict(source or {})
+    if episode_range is not None:
+        source["range"] = [int(episode_range[0]), int(episode_range[1])]
+        source["of"] = int(size)
+    return source
+
+
 def format_table(docs: Sequence[dict[str, Any]]) -> str:
     """A paper-style table: mean and [95% CI] per metric; percentages except Energy (a ratio)."""
     names = ("Success", "Progress", "SPL", "PPL", "Energy", "Picked")
@@ -176,11 +205,14 @@ def evaluate_episodes(
     videos: int = 0,
     video_dir: str | Path | None = None,
     pool_episodes: int = POOL_EPISODES,
+    episode_range: tuple[int, int] | None = None,
 ) -> dict[str, Any]:
     """Build the pool of `episodes`, evaluate `method` on it and return the metrics document.
 
     Episodes are pooled `pool_episodes` at a time (rounded to whole batches; the records do not depend on
-    it, the batches and their keys being those of one pool of all the episodes).
+    it, the batches and their keys being those of one pool of all the episodes). With `episode_range`
+    (start, stop) only those episodes run, with the batches and keys of the whole evaluation, so parts
+    evaluated apart (on several machines, say) give the whole run's records (`check_range`, `merge_docs`).
 
     With `videos` = V > 0, the first V episodes are also recorded as videos into `video_dir`
     (`evaluation.video.write_episode_videos`), listed under the document's ``"videos"``; ``"seconds"``
@@ -193,8 +225,11 @@ def evaluate_episodes(
     n = len(episodes)
     schedule = list(batch_schedule(n, batch_size, seed))
     b = min(batch_size, n)
+    first, last = check_range(n, episode_range, b)
+    if videos and first:
+        raise ConfigError("episode videos are recorded from the first episodes: not with a range from > 0")
     records: list[dict[str, Any]] = []
-    chunks = pool_chunks(n, pool_episodes, b)
+    chunks = [(first + a, first + z) for a, z in pool_chunks(last - first, pool_episodes, b)]
     if videos > chunks[0][1]:
         raise ConfigError(f"--video {videos} is more than the {chunks[0][1]} episodes pooled at once")
     for start, stop in chunks:
@@ -204,7 +239,12 @@ def evaluate_episodes(
         mine = [((idx - start) % m, real, key) for idx, real, key in schedule if start <= idx[0] < stop]
         records += evaluate_pool(method, pool, config, checkpoint=checkpoint, batches=mine)
     doc = summarize(
-        method, records, config, checkpoint=checkpoint, source=source, seconds=time.perf_counter() - t0
+        method,
+        records,
+        config,
+        checkpoint=checkpoint,
+        source=with_range(source, n, episode_range),
+        seconds=time.perf_counter() - t0,
     )
     if videos:  # recorded in the first chunk's pool: its batches are the evaluation's first ones
         if len(chunks) > 1:

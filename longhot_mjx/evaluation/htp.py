@@ -50,7 +50,14 @@ from longhot_mjx.agents.htp.astar import ControllerConfig
 from longhot_mjx.env.config import TURN_LEFT, EnvConfig
 from longhot_mjx.env.pool import EpisodePool, build_pool
 from longhot_mjx.errors import CheckpointError, ConfigError
-from longhot_mjx.evaluation.evaluate import POOL_EPISODES, RECORD_KEYS, pool_chunks, summarize
+from longhot_mjx.evaluation.evaluate import (
+    POOL_EPISODES,
+    RECORD_KEYS,
+    check_range,
+    pool_chunks,
+    summarize,
+    with_range,
+)
 from longhot_mjx.evaluation.htp_step import StepSpec, init_batch, step_batch
 
 
@@ -479,20 +486,23 @@ def evaluate_htp_episodes(
     videos: int = 0,
     video_dir: str | Path | None = None,
     pool_episodes: int = POOL_EPISODES,
+    episode_range: tuple[int, int] | None = None,
 ) -> dict[str, Any]:
     """Build the pool of `episodes`, evaluate HTP method `method` and return the metrics document
     (`evaluation.evaluate.summarize`'s, plus the HTP config and where closeness and object-nav came from).
 
     Episodes are pooled `pool_episodes` at a time; the records do not depend on it (an episode's keys
-    come from its index in `episodes`)."""
+    come from its index in `episodes`). With `episode_range` (start, stop) only those episodes run, with
+    the keys of the whole evaluation."""
     if videos:
         raise ConfigError("episode videos (--video) are not available for HTP methods yet")
+    first, last = check_range(len(episodes), episode_range)
     setup = make_setup(method, config, checkpoint, closeness)
     htp_config = htp_config or htp_config_for(config)
     t0 = time.perf_counter()
     stats = RunStats()
     records: list[dict[str, Any]] = []
-    for start, stop in pool_chunks(len(episodes), pool_episodes):
+    for start, stop in [(first + a, first + z) for a, z in pool_chunks(last - first, pool_episodes)]:
         records += evaluate_htp_pool(
             method,
             build_pool(episodes[start:stop], workers=workers),
@@ -507,14 +517,19 @@ def evaluate_htp_episodes(
             index_offset=start,
         )
     doc = summarize(
-        method, records, config, checkpoint=checkpoint, source=source, seconds=time.perf_counter() - t0
+        method,
+        records,
+        config,
+        checkpoint=checkpoint,
+        source=with_range(source, len(episodes), episode_range),
+        seconds=time.perf_counter() - t0,
     )
     doc["htp"] = {
         **setup.provenance,
         "config": dataclasses.asdict(htp_config),
         "agent_steps": stats.agent_steps,
         "agent_steps_per_second": round(stats.agent_steps_per_second, 1),
-        "batch": min(batch_size, len(episodes)),
+        "batch": min(batch_size, last - first),
         "groups": groups,
         "processes": processes,
     }

@@ -380,11 +380,14 @@ def evaluate_htp_with_videos(
     video_dir: str | os.PathLike | None = None,
     still_every: int = STILL_EVERY,
     pool_episodes: int = POOL_EPISODES,
+    episode_range: tuple[int, int] | None = None,
 ) -> dict[str, Any]:
     """`evaluate_htp_episodes`'s metrics document, plus videos of the first `videos` episodes in
     `video_dir` (``doc["videos"]``: per video ``episode_id``, ``index``, ``file``, ``frames``, ``stills``,
     ``metrics`` and ``matches_evaluation``; a mismatch with the evaluation's record warns)."""
     check_video_request(videos, len(episodes), video_dir)
+    if videos and episode_range is not None and episode_range[0] > 0:
+        raise ConfigError("episode videos are recorded from the first episodes: not with a range from > 0")
     doc = evaluate_htp_episodes(
         method,
         episodes,
@@ -399,6 +402,7 @@ def evaluate_htp_with_videos(
         htp_config=htp_config,
         source=source,
         pool_episodes=pool_episodes,
+        episode_range=episode_range,
     )
     if not videos:
         return doc
