@@ -67,6 +67,10 @@ def test_mean_ci95_wilson_and_normal():
     lo, hi = r["ci95"]
     # Wilson interval for 3/4 at 95%: (0.3006, 0.9544).
     assert lo == pytest.approx(0.3006, abs=1e-3) and hi == pytest.approx(0.9544, abs=1e-3)
+    for n in range(1, 30):  # all failures / all successes: the interval holds its mean exactly
+        lo0, hi0 = mean_ci95([0] * n, binary=True)["ci95"]
+        lo1, hi1 = mean_ci95([1] * n, binary=True)["ci95"]
+        assert lo0 == 0.0 < hi0 and lo1 < hi1 == 1.0
     r2 = mean_ci95([0.2, 0.4, 0.6])
     half = 1.959963984540054 * 0.2 / np.sqrt(3)
     assert r2["ci95"] == pytest.approx([0.4 - half, 0.4 + half])

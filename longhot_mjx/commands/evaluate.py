@@ -24,7 +24,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from longhot_mjx.evaluation.methods import METHODS
 
     parser.add_argument(
-        "--method", required=True, choices=sorted(METHODS) + sorted(HTP_METHODS), help="method to evaluate"
+        "--method",
+        required=True,
+        choices=sorted(METHODS) + sorted(HTP_METHODS) + ["objectnav"],
+        help="method to evaluate (objectnav: HTP's object-nav policy on its own task, one navigation per "
+        "object of each episode)",
     )
     parser.add_argument(
         "--checkpoint",
@@ -111,6 +115,8 @@ def run(args: argparse.Namespace) -> int:
             "objects": args.objects,
             "seed": args.seed,
         }
+    if args.method == "objectnav":
+        return _run_objectnav(args, episodes, source)
     overrides = [f"num_objects={episodes[0].num_objects}", *args.set]
     if args.early_termination:
         overrides.append("early_termination=true")
@@ -142,4 +148,43 @@ def run(args: argparse.Namespace) -> int:
     print(f"\n{doc['episodes']} episodes in {doc['seconds']:.1f} s on {doc['device']}; wrote {out}")
     for v in doc.get("videos", []):
         print(f"wrote {v['file']} ({v['frames']} frames)")
+    return 0
+
+
+def _run_objectnav(args: argparse.Namespace, episodes: list, source: dict) -> int:
+    """`--method objectnav`: the object-nav checkpoint on every object of the episodes, in its own task."""
+    from longhot_mjx.errors import ConfigError
+    from longhot_mjx.evaluation.evaluate import write_json
+    from longhot_mjx.evaluation.objectnav import evaluate_objectnav_episodes, format_objectnav_table
+
+    unsupported = {
+        "--closeness": args.closeness is not None,
+        "--early-termination": args.early_termination,
+        "--env-config": args.env_config is not None,
+        "--set": bool(args.set),
+        "--range": args.range is not None,
+        "--video": bool(args.video),
+    }
+    given = [flag for flag, on in unsupported.items() if on]
+    if given:
+        raise ConfigError(
+            f"--method objectnav runs the checkpoint's own object-nav task; {', '.join(given)} do not apply"
+        )
+    if args.checkpoint is None:
+        raise ConfigError("--method objectnav needs the object-nav checkpoint (--checkpoint PATH)")
+    doc = evaluate_objectnav_episodes(
+        episodes,
+        args.checkpoint,
+        batch_size=args.batch,
+        seed=args.seed,
+        workers=args.workers,
+        source=source,
+    )
+    doc["command"] = shlex.join(["longhot", *getattr(args, "_argv", [])])
+    out = Path(args.out) / "metrics.json"
+    write_json(out, doc)
+    print(format_objectnav_table(doc))
+    n, e = doc["tasks"], doc["episodes"]
+    print(f"\n{n} navigations ({e} episodes) in {doc['seconds']:.1f} s on {doc['device']}")
+    print(f"wrote {out}")
     return 0

@@ -82,7 +82,8 @@ def mean_ci95(values: Sequence[float], binary: bool = False) -> dict[str, object
         denom = 1 + z * z / n
         centre = (m + z * z / (2 * n)) / denom
         half = z * math.sqrt(m * (1 - m) / n + z * z / (4 * n * n)) / denom
-        lo, hi = centre - half, centre + half
+        # min / max: at m = 0 or 1 rounding can put the bound a hair past the mean (1e-17).
+        lo, hi = min(centre - half, m), max(centre + half, m)
     else:
         sd = float(x.std(ddof=1)) if n > 1 else 0.0
         half = z * sd / math.sqrt(n)
