@@ -95,15 +95,19 @@ def test_evaluate_command_runs_htp_and_is_deterministic(tmp_path, capsys):
     argv = ["evaluate", "--method", ORACLE_COLOUR, "--split", "test", "--episodes", "1", "--workers", "1"]
     argv += ["--set", "max_steps=30", "--set", "collision=analytic", "--batch", "1", "--early-termination"]
     assert cli.main([*argv, "--out", str(tmp_path / "a")]) == 0
-    assert cli.main([*argv, "--out", str(tmp_path / "b")]) == 0
+    assert cli.main([*argv, "--processes", "1", "--groups", "1", "--out", str(tmp_path / "b")]) == 0
     a = json.loads((tmp_path / "a" / "metrics.json").read_text())
     b = json.loads((tmp_path / "b" / "metrics.json").read_text())
     assert a["records"] == b["records"] and len(a["records"]) == 1 and a["method"] == ORACLE_COLOUR
+    assert (b["htp"]["processes"], b["htp"]["groups"]) == (1, 1) and a["htp"]["processes"] == 0
     assert a["records"][0]["steps"] == 30 and a["htp"]["agent_steps"] == 30
     assert a["htp"]["closeness"].startswith("oracle") and "success" in a and a["commit"]
     assert a["env_config"]["early_termination"] and a["env_config"]["max_steps"] == 30
     assert "Success" in capsys.readouterr().out
     assert set(HTP_METHODS) >= {"htp-nearest-frontier", ORACLE_COLOUR}
+    flat = ["evaluate", "--method", "scripted", "--split", "test", "--episodes", "1", "--processes", "2"]
+    assert cli.main([*flat, "--out", str(tmp_path / "c")]) == 2
+    assert "--processes is for the HTP methods" in capsys.readouterr().err
 
 
 class AlwaysDelegate:

@@ -57,6 +57,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch", type=_positive, default=256, help="worlds stepped together")
     parser.add_argument("--workers", type=_positive, default=2, help="host processes for episodes and fields")
     parser.add_argument(
+        "--processes",
+        type=_non_negative,
+        default=None,
+        help="htp-*: extra processes that step a share of the worlds' agents (e.g. cores - 1; default 0); "
+        "the records do not depend on it",
+    )
+    parser.add_argument(
+        "--groups",
+        type=_positive,
+        default=None,
+        help="htp-*: slot groups stepped in turn, so device and host work overlap (default 2)",
+    )
+    parser.add_argument(
         "--pool-episodes",
         type=_positive,
         default=POOL_EPISODES,
@@ -123,9 +136,18 @@ def run(args: argparse.Namespace) -> int:
     config = load_env_config(args.env_config, overrides)
     evaluate = evaluate_episodes
     if args.method in HTP_METHODS:
-        evaluate = functools.partial(evaluate_htp_with_videos, closeness=args.closeness)
-    elif args.closeness is not None:
-        raise ConfigError(f"--closeness is for the HTP methods, not {args.method!r}")
+        evaluate = functools.partial(
+            evaluate_htp_with_videos,
+            closeness=args.closeness,
+            processes=0 if args.processes is None else args.processes,
+            groups=2 if args.groups is None else args.groups,
+        )
+    else:
+        for flag, value in (("--closeness", args.closeness), ("--processes", args.processes)):
+            if value is not None:
+                raise ConfigError(f"{flag} is for the HTP methods, not {args.method!r}")
+        if args.groups is not None:
+            raise ConfigError(f"--groups is for the HTP methods, not {args.method!r}")
     doc = evaluate(
         args.method,
         episodes,
@@ -159,6 +181,8 @@ def _run_objectnav(args: argparse.Namespace, episodes: list, source: dict) -> in
 
     unsupported = {
         "--closeness": args.closeness is not None,
+        "--processes": args.processes is not None,
+        "--groups": args.groups is not None,
         "--early-termination": args.early_termination,
         "--env-config": args.env_config is not None,
         "--set": bool(args.set),
