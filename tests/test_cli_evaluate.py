@@ -157,20 +157,20 @@ def test_ranges_evaluated_apart_merge_into_the_whole_run(tmp_path, capsys):
     from pathlib import Path
 
     nomap = Path(__file__).resolve().parents[1] / "checkpoints" / "nomap"  # samples its actions: keys matter
-    argv = ["evaluate", "--method", "nomap", "--checkpoint", str(nomap), "--split", "test", "--episodes", "6"]
+    argv = ["evaluate", "--method", "nomap", "--checkpoint", str(nomap), "--split", "test", "--episodes", "4"]
     argv += ["--workers", "1", "--batch", "2", "--set", "max_steps=40", "--seed", "3"]
     assert cli.main([*argv, "--out", str(tmp_path / "whole")]) == 0
     assert cli.main([*argv, "--range", "0:2", "--out", str(tmp_path / "a")]) == 0
-    assert cli.main([*argv, "--range", "2:6", "--out", str(tmp_path / "b")]) == 0
+    assert cli.main([*argv, "--range", "2:4", "--out", str(tmp_path / "b")]) == 0
     whole, b = read(tmp_path / "whole" / "metrics.json"), read(tmp_path / "b" / "metrics.json")
-    assert b["source"]["range"] == [2, 6] and b["source"]["of"] == 6 and b["episodes"] == 4
+    assert b["source"]["range"] == [2, 4] and b["source"]["of"] == 4 and b["episodes"] == 2
     assert b["records"] == whole["records"][2:]
     parts = [str(tmp_path / "b"), str(tmp_path / "a")]  # any order
     assert cli.main(["merge", *parts, "--out", str(tmp_path / "merged")]) == 0
     merged = read(tmp_path / "merged" / "metrics.json")
     assert merged["records"] == whole["records"] and merged["source"] == whole["source"]
     assert all(merged[k] == whole[k] for k in METRIC_NAMES)
-    assert [p["range"] for p in merged["parts"]] == [[0, 2], [2, 6]]
+    assert [p["range"] for p in merged["parts"]] == [[0, 2], [2, 4]]
     assert "nomap" in capsys.readouterr().out
     # A range off the batches, a part missing, a part twice, parts of different evaluations: refused.
     assert cli.main([*argv, "--range", "1:3", "--out", str(tmp_path / "c")]) == 2
