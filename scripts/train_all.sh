@@ -5,8 +5,10 @@
 #
 #   scripts/train_all.sh OUT [TIME_LIMIT=420] [AGENTS="nomap oraclemap_occ oraclemap_occ_obj objectnav"]
 #
-# Four processes share the GPU (memory grows on demand instead of being preallocated) and the host's cores
-# (each builds its episode pool with WORKERS processes). Logs: OUT/<agent>.log.
+# The processes share the GPU (memory grows on demand instead of being preallocated) and the host's cores
+# (each builds its episode pool with WORKERS processes). On one 80 GB H100, NoMap and object-nav ran side by
+# side (~290K env steps/s each); all four at once ran out of memory, so pass AGENTS to train a subset (e.g.
+# the two OracleMap agents after the other two). Logs: OUT/<agent>.log.
 set -euo pipefail
 OUT="${1:?usage: scripts/train_all.sh OUT [TIME_LIMIT] [AGENTS]}"
 LIMIT="${2:-420}"
