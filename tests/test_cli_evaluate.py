@@ -175,8 +175,21 @@ def test_ranges_evaluated_apart_merge_into_the_whole_run(tmp_path, capsys):
     # A range off the batches, a part missing, a part twice, parts of different evaluations: refused.
     assert cli.main([*argv, "--range", "1:3", "--out", str(tmp_path / "c")]) == 2
     assert "multiples of the batch size 2" in capsys.readouterr().err
-    assert cli.main(["merge", str(tmp_path / "b"), "--out", str(tmp_path / "m")]) == 2
-    assert "leaves episodes 0:2 out" in capsys.readouterr().err
+    # Parts that cover less than the whole merge into one larger part, which merges on later.
+    assert cli.main(["merge", str(tmp_path / "b"), "--out", str(tmp_path / "tail")]) == 0
+    tail = read(tmp_path / "tail" / "metrics.json")
+    assert tail["source"] == b["source"] and tail["records"] == b["records"]
+    assert (
+        cli.main(["merge", str(tmp_path / "a"), str(tmp_path / "tail"), "--out", str(tmp_path / "m2")]) == 0
+    )
+    again = read(tmp_path / "m2" / "metrics.json")
+    assert again["records"] == whole["records"] and [p["range"] for p in again["parts"]] == [[0, 2], [2, 4]]
+    gap = dict(b, records=b["records"][1:], source=dict(b["source"], range=[3, 4]))
+    (tmp_path / "gap").mkdir()
+    (tmp_path / "gap" / "metrics.json").write_text(json.dumps(gap))
+    capsys.readouterr()
+    assert cli.main(["merge", str(tmp_path / "a"), str(tmp_path / "gap"), "--out", str(tmp_path / "m")]) == 2
+    assert "leaves episodes 2:3 out" in capsys.readouterr().err
     assert cli.main(["merge", *parts, str(tmp_path / "a"), "--out", str(tmp_path / "m")]) == 2
     assert "overlaps" in capsys.readouterr().err
     assert cli.main(["merge", str(tmp_path / "whole"), "--out", str(tmp_path / "m")]) == 2

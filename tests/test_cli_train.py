@@ -77,7 +77,8 @@ def test_killed_run_resumes_from_its_last_checkpoint(tmp_path, capsys):
         proc.send_signal(signal.SIGKILL)  # a crash: no chance to save anything more
         proc.wait()
     ckpts = sorted(p.name for p in (out / "checkpoints").iterdir() if not p.name.startswith("."))
-    assert len(ckpts) <= 2 and ckpts[-1] >= "update_00000003"
+    # --keep 2: the oldest is pruned only after the newest is complete, so a kill in between leaves 3.
+    assert len(ckpts) <= 3 and ckpts[-1] >= "update_00000003"
     killed_at = int(ckpts[-1].split("_")[1])
     assert killed_at < 6, "the run finished before it was killed; the test proves nothing"
 

@@ -7,7 +7,10 @@ import json
 from pathlib import Path
 
 NAME = "merge"
-HELP = "Merge the metrics.json of parts of one evaluation (longhot evaluate --range) into the whole's."
+HELP = (
+    "Merge the metrics.json of consecutive parts of one evaluation (longhot evaluate --range): the whole's "
+    "once they cover every episode, else one larger part."
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -3,9 +3,10 @@
 `longhot evaluate --range START:STOP` runs only episodes START..STOP-1 of an evaluation, with the batches and
 keys of the whole, so its records are the whole run's for those episodes. `merge_docs` checks that the parts
 are of one evaluation (same method, checkpoint, episode source, env and HTP configs, and commit) and that
-their ranges tile all the episodes exactly once, then concatenates the records in episode order and
-recomputes the aggregate metrics. Each part's range, commit, device, seconds and command stay under
-``"parts"``.
+their ranges follow each other without gap or overlap, then concatenates the records in episode order and
+recomputes the aggregate metrics. Parts that cover every episode give the whole evaluation's document (its
+source without a range); parts that cover less give one larger part (range: first start to last stop), which
+merges again later. Each part's range, device, seconds and command stay under ``"parts"``.
 """
 
 from __future__ import annotations
@@ -38,8 +39,8 @@ def merge_docs(docs: Sequence[dict[str, Any]], names: Sequence[str] | None = Non
     parts = sorted(zip(docs, names, strict=True), key=lambda dn: _range(*dn)[0])
     first, first_name = parts[0]
     base_source = {k: v for k, v in first["source"].items() if k not in ("range", "of")}
-    size = _range(first, first_name)[2]
-    expected = 0
+    begin, _, size = _range(first, first_name)
+    expected = begin
     for doc, name in parts:
         start, stop, of = _range(doc, name)
         for key in SHARED:
@@ -65,10 +66,7 @@ def merge_docs(docs: Sequence[dict[str, Any]], names: Sequence[str] | None = Non
         if len(doc["records"]) != stop - start:
             raise ConfigError(f"{name}: {len(doc['records'])} records for the range {start}:{stop}")
         expected = stop
-    if expected != size:
-        raise ConfigError(
-            f"the parts end at episode {expected} of {size}: episodes {expected}:{size} are missing"
-        )
+    whole = begin == 0 and expected == size
 
     records = [r for doc, _ in parts for r in doc["records"]]
     devices = sorted({doc["device"] for doc, _ in parts})
@@ -78,7 +76,7 @@ def merge_docs(docs: Sequence[dict[str, Any]], names: Sequence[str] | None = Non
         "episodes": len(records),
         "commit": first["commit"],
         "device": devices[0] if len(devices) == 1 else "; ".join(devices),
-        "source": base_source,
+        "source": base_source if whole else {**base_source, "range": [begin, expected], "of": size},
         "env_config": first["env_config"],
     }
     merged.update(aggregate(records))
@@ -96,14 +94,16 @@ def merge_docs(docs: Sequence[dict[str, Any]], names: Sequence[str] | None = Non
             "agent_steps": steps,
             "agent_steps_per_second": round(steps / loop_seconds, 1) if loop_seconds else 0.0,
         }
-    merged["parts"] = [
-        {
-            "range": doc["source"]["range"],
-            "device": doc["device"],
-            "seconds": doc.get("seconds"),
-            "command": doc.get("command"),
-            **({"agent_steps_per_second": doc["htp"]["agent_steps_per_second"]} if "htp" in doc else {}),
-        }
-        for doc, _ in parts
-    ]
+    # A part that is itself a merge lists its own parts.
+    merged["parts"] = [sub for doc, _ in parts for sub in (doc.get("parts") or [_part_entry(doc)])]
     return merged
+
+
+def _part_entry(doc: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "range": doc["source"]["range"],
+        "device": doc["device"],
+        "seconds": doc.get("seconds"),
+        "command": doc.get("command"),
+        **({"agent_steps_per_second": doc["htp"]["agent_steps_per_second"]} if "htp" in doc else {}),
+    }
