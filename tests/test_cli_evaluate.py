@@ -171,6 +171,7 @@ def test_ranges_evaluated_apart_merge_into_the_whole_run(tmp_path, capsys):
     assert merged["records"] == whole["records"] and merged["source"] == whole["source"]
     assert all(merged[k] == whole[k] for k in METRIC_NAMES)
     assert [p["range"] for p in merged["parts"]] == [[0, 2], [2, 4]]
+    assert merged["command"].startswith("longhot merge") and "--range 2:4" in merged["parts"][1]["command"]
     assert "nomap" in capsys.readouterr().out
     # A range off the batches, a part missing, a part twice, parts of different evaluations: refused.
     assert cli.main([*argv, "--range", "1:3", "--out", str(tmp_path / "c")]) == 2

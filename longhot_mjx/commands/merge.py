@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 from pathlib import Path
 
 NAME = "merge"
@@ -37,6 +38,7 @@ def run(args: argparse.Namespace) -> int:
 
     paths = [Path(p) for p in args.parts]
     doc = merge_docs([_read(p) for p in paths], [str(p) for p in paths])
+    doc["command"] = shlex.join(["longhot", *getattr(args, "_argv", [])])  # the parts' are under "parts"
     out = Path(args.out) / "metrics.json"
     write_json(out, doc)
     print(format_table([doc]))
