@@ -157,6 +157,12 @@ def object_positions(pool: EpisodePool, ep: jnp.ndarray) -> jnp.ndarray:
     return jnp.concatenate([pool.targets[ep], pool.container[ep][None], pool.goal[ep][None]])
 
 
+def near_start(pool: EpisodePool, ep: jnp.ndarray, success_distance: float) -> jnp.ndarray:
+    """bool (K + 2,): the episode's objects already within `success_distance` (planar) of its start."""
+    start = pool.start_pose[ep, :2]
+    return jnp.linalg.norm(object_positions(pool, ep) - start, axis=-1) <= success_distance
+
+
 def object_slots(pool: EpisodePool, ep: jnp.ndarray) -> jnp.ndarray:
     """int32 (K + 2,): each object's one-hot slot (targets by colour index, then container and goal)."""
     return jnp.concatenate([pool.target_color[ep], jnp.array([CONTAINER_SLOT, GOAL_SLOT], jnp.int32)])
@@ -288,9 +294,7 @@ class ObjectNavEnv(Env):
 
     def draw_target(self, episode: jnp.ndarray, rng: jax.Array) -> jnp.ndarray:
         """int32 (): a uniform object index among those farther than d_th from the start (see module doc)."""
-        p = self.pool
-        start = p.start_pose[episode, :2]
-        near = jnp.linalg.norm(object_positions(p, episode) - start, axis=-1) <= self.config.success_distance
+        near = near_start(self.pool, episode, self.config.success_distance)
         eligible = jnp.where(jnp.all(near), jnp.ones_like(near), ~near)
         logits = jnp.where(eligible, 0.0, -jnp.inf)
         return jax.random.categorical(rng, logits).astype(jnp.int32)

@@ -26,7 +26,7 @@ import numpy as np
 
 from longhot_mjx import provenance
 from longhot_mjx.env.metrics import mean_ci95
-from longhot_mjx.env.objectnav import METRIC_NAMES, ObjectNavEnv
+from longhot_mjx.env.objectnav import METRIC_NAMES, ObjectNavEnv, near_start
 from longhot_mjx.env.pool import EpisodePool, build_pool
 from longhot_mjx.evaluation.evaluate import batch_schedule
 
@@ -41,14 +41,9 @@ def object_names(num_objects: int) -> list[str]:
 
 def navigation_tasks(pool: EpisodePool, success_distance: float) -> np.ndarray:
     """int32 (T, 2) (pool episode, object index) of every object farther than `success_distance` (planar)
-    from its episode's start, in episode order then object order (host)."""
-    start = np.asarray(pool.start_pose)[:, None, :2]
-    objects = np.concatenate(
-        [np.asarray(pool.targets), np.asarray(pool.container)[:, None], np.asarray(pool.goal)[:, None]],
-        axis=1,
-    )
-    far = np.linalg.norm(objects - start, axis=-1) > success_distance
-    return np.argwhere(far).astype(np.int32)
+    from its episode's start (the env's `near_start` rule), in episode order then object order (host)."""
+    near = jax.vmap(lambda ep: near_start(pool, ep, success_distance))(jnp.arange(pool.size))
+    return np.argwhere(~np.asarray(near)).astype(np.int32)
 
 
 def _rollout(env: ObjectNavEnv, loaded: Any, tasks: jnp.ndarray, key: jax.Array) -> dict[str, jnp.ndarray]:
