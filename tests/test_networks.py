@@ -153,3 +153,46 @@ def test_bad_kind_and_inputs_raise():
         check_env_for_kind("oraclemap_occ", EnvConfig(num_objects=2))
     with pytest.raises(ConfigError, match="render"):
         check_env_for_kind("nomap", EnvConfig(num_objects=2, render=False))
+
+
+def test_embedding_matches_flax_embed_in_values_and_gradients():
+    import flax.linen as nn
+
+    from longhot_mjx.agents.networks import Embedding
+
+    idx = jax.random.randint(jax.random.PRNGKey(1), (6, 9, 9), 0, 11)
+    ours, ref = Embedding(11, 4), nn.Embed(11, 4)
+    params = ref.init(jax.random.PRNGKey(0), idx)
+    # Same parameter tree and initialiser as nn.Embed: checkpoints written with either load into the other.
+    assert jax.tree.map(np.shape, ours.init(jax.random.PRNGKey(0), idx)) == jax.tree.map(np.shape, params)
+    np.testing.assert_array_equal(
+        ours.init(jax.random.PRNGKey(0), idx)["params"]["embedding"], params["params"]["embedding"]
+    )
+    np.testing.assert_array_equal(ours.apply(params, idx), ref.apply(params, idx))
+    w = jax.random.normal(jax.random.PRNGKey(2), (6, 9, 9, 4))
+
+    def loss(module):
+        return lambda p: jnp.sum(jnp.sin(module.apply(p, idx)) * w)
+
+    g_ours, g_ref = jax.grad(loss(ours))(params), jax.grad(loss(ref))(params)
+    np.testing.assert_allclose(
+        g_ours["params"]["embedding"], g_ref["params"]["embedding"], rtol=1e-5, atol=1e-5
+    )
+    # Rows never looked up get no gradient.
+    unused = np.setdiff1d(np.arange(11), np.asarray(idx))
+    assert np.all(np.asarray(g_ours["params"]["embedding"])[unused] == 0)
+
+
+@pytest.mark.parametrize("kind", ["nomap", "oraclemap_occ_obj"])
+def test_network_gradient_has_no_scatter(kind):
+    """The embeddings' gradients are reductions: no scatter-add (slow on GPUs when indices collide)."""
+    env = EnvConfig(num_objects=3, resolution=40, map_size=24)
+    net, params = make_network(kind, SMALL), random_params(kind, SMALL, env)
+    obs = random_obs(kind, env, 2, 2)
+
+    def loss(p):
+        _, logits, value = net.apply(p, initial_carry(2, SMALL), obs, jnp.zeros((2, 2), bool))
+        return jnp.sum(logits) + jnp.sum(value)
+
+    hlo = jax.jit(jax.grad(loss)).lower(params).as_text()
+    assert "scatter" not in hlo

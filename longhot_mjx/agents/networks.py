@@ -103,6 +103,50 @@ class ConvEncoder(nn.Module):
         return nn.relu(_dense(self.features)(x))
 
 
+@jax.custom_vjp
+def embedding_lookup(table: jnp.ndarray, idx: jnp.ndarray) -> jnp.ndarray:
+    """float32 (..., F) rows of `table` (N, F) at int `idx` (...), with a scatter-free gradient.
+
+    The forward pass is the gather `table[idx]`; the table's gradient is ``one_hot(idx)^T @ g``, a
+    reduction, where autodiff of the gather would give a scatter-add. XLA:GPU runs a scatter-add whose many
+    indices hit few rows as a retry loop of atomics: a 64 x 64 oracle map per sample sends about a billion
+    indices of a PPO minibatch to three to eleven rows, and OracleMap trained at 11-19K env steps/s on an
+    H200 with `nn.Embed`. The sum is exact up to float summation order.
+    """
+    return jnp.take(table, idx, axis=0)
+
+
+def _lookup_fwd(table, idx):
+    return jnp.take(table, idx, axis=0), (idx, table.shape[0])
+
+
+def _lookup_bwd(res, g):
+    idx, n = res
+    onehot = jax.nn.one_hot(idx.reshape(-1), n, dtype=g.dtype)
+    grad = jnp.einsum("bn,bf->nf", onehot, g.reshape(-1, g.shape[-1]), precision=jax.lax.Precision.HIGHEST)
+    return grad, None
+
+
+embedding_lookup.defvjp(_lookup_fwd, _lookup_bwd)
+
+
+class Embedding(nn.Module):
+    """`nn.Embed`'s parameters (``embedding``, (num_embeddings, features)) and values, looked up with
+    `embedding_lookup`: int (...) -> float32 (..., features)."""
+
+    num_embeddings: int
+    features: int
+
+    @nn.compact
+    def __call__(self, x: jnp.ndarray) -> jnp.ndarray:
+        table = self.param(
+            "embedding",
+            nn.initializers.variance_scaling(1.0, "fan_in", "normal", out_axis=0),
+            (self.num_embeddings, self.features),
+        )
+        return embedding_lookup(table, x.astype(jnp.int32))
+
+
 class ScannedGRU(nn.Module):
     """A GRU over time (axis 0) whose carry is zeroed where ``resets`` is set (before the step)."""
 
@@ -134,7 +178,9 @@ class ActorCritic(nn.Module):
             jnp.concatenate([rgb, depth], axis=-1)
         )
         num_actions = NUM_ACTIONS_OF_KIND[self.kind]
-        prev = nn.Embed(num_actions + 1, cfg.action_embedding)(flat["prev_action"].astype(jnp.int32) + 1)
+        prev = Embedding(num_actions + 1, cfg.action_embedding, name="Embed_0")(
+            flat["prev_action"].astype(jnp.int32) + 1
+        )
         if self.kind == "objectnav":
             target = nn.relu(_dense(cfg.state_features)(flat["target"].astype(jnp.float32)))
             feats = [visual, target, prev]
@@ -148,7 +194,7 @@ class ActorCritic(nn.Module):
             if m.shape[-1] != channels:
                 raise ConfigError(f"{self.kind} expects a map with {channels} channel(s), got {m.shape[-1]}")
             emb = [
-                nn.Embed(MAP_CLASSES[c], cfg.map_embedding, name=f"map_embed_{c}")(m[..., c])
+                Embedding(MAP_CLASSES[c], cfg.map_embedding, name=f"map_embed_{c}")(m[..., c])
                 for c in range(channels)
             ]
             feats.append(
