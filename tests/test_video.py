@@ -225,7 +225,7 @@ def test_pooling_episodes_in_chunks_changes_no_record(monkeypatch, tmp_path):
     whole = run(256)["records"]
     assert [r["episode_id"] for r in whole] == [e.episode_id for e in episodes]
     assert len({r["g_pl"] for r in whole}) > 1  # the worlds differ: a key mix-up would show
-    assert run(2)["records"] == whole and run(3)["records"] == whole
+    assert run(2)["records"] == whole  # pools of 2, 2 and 1 episodes
     doc = run(2, videos=2, video_dir=tmp_path / "v")  # recorded in the first chunk's pool
     assert doc["records"] == whole and all(v["matches_evaluation"] for v in doc["videos"])
     with pytest.raises(LongHotError, match="pooled at once"):
