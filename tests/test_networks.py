@@ -160,7 +160,7 @@ def test_embedding_matches_flax_embed_in_values_and_gradients():
 
     from longhot_mjx.agents.networks import Embedding
 
-    idx = jax.random.randint(jax.random.PRNGKey(1), (6, 9, 9), 0, 11)
+    idx = jax.random.randint(jax.random.PRNGKey(1), (6, 9, 9), 0, 9)  # rows 9 and 10 never looked up
     ours, ref = Embedding(11, 4), nn.Embed(11, 4)
     params = ref.init(jax.random.PRNGKey(0), idx)
     # Same parameter tree and initialiser as nn.Embed: checkpoints written with either load into the other.
@@ -180,6 +180,7 @@ def test_embedding_matches_flax_embed_in_values_and_gradients():
     )
     # Rows never looked up get no gradient.
     unused = np.setdiff1d(np.arange(11), np.asarray(idx))
+    assert unused.size == 2
     assert np.all(np.asarray(g_ours["params"]["embedding"])[unused] == 0)
 
 

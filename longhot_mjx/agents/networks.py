@@ -130,21 +130,12 @@ def _lookup_bwd(res, g):
 embedding_lookup.defvjp(_lookup_fwd, _lookup_bwd)
 
 
-class Embedding(nn.Module):
-    """`nn.Embed`'s parameters (``embedding``, (num_embeddings, features)) and values, looked up with
-    `embedding_lookup`: int (...) -> float32 (..., features)."""
+class Embedding(nn.Embed):
+    """`nn.Embed` (its parameter ``embedding``, initialiser and forward values) whose table gradient is
+    `embedding_lookup`'s reduction: int (...) -> float32 (..., features)."""
 
-    num_embeddings: int
-    features: int
-
-    @nn.compact
-    def __call__(self, x: jnp.ndarray) -> jnp.ndarray:
-        table = self.param(
-            "embedding",
-            nn.initializers.variance_scaling(1.0, "fan_in", "normal", out_axis=0),
-            (self.num_embeddings, self.features),
-        )
-        return embedding_lookup(table, x.astype(jnp.int32))
+    def __call__(self, inputs: jnp.ndarray) -> jnp.ndarray:
+        return embedding_lookup(self.embedding, inputs.astype(jnp.int32))
 
 
 class ScannedGRU(nn.Module):
