@@ -56,13 +56,31 @@ def staged_folder(path: str | os.PathLike) -> Iterator[Path]:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+def orbax_checkpointer() -> Any:
+    """An orbax `StandardCheckpointer` that acts for this process alone.
+
+    In a run over several processes (`jax.distributed`) one process writes a checkpoint and each reads
+    its own copy, so orbax must not wait for the others (its default is a save by all of them together).
+    """
+    import jax
+    import orbax.checkpoint as ocp
+
+    if jax.process_count() == 1:
+        return ocp.StandardCheckpointer()
+    me = jax.process_index()
+    options = ocp.options.MultiprocessingOptions(primary_host=me, active_processes={me})
+    return ocp.StandardCheckpointer(multiprocessing_options=options)
+
+
 def save_orbax(folder: Path, **trees: Any) -> None:
     """Save each pytree of arrays in `trees` with orbax as ``folder/<name>``, without orbax's commit marker
     (it records the absolute temporary path and is not needed to restore)."""
-    import orbax.checkpoint as ocp
+    import jax
 
-    ckpt = ocp.StandardCheckpointer()
+    ckpt = orbax_checkpointer()
     for name, tree in trees.items():
+        if jax.process_count() > 1:  # replicated arrays of a multi-process run, saved by one process
+            tree = jax.device_get(tree)
         ckpt.save(folder / name, tree)
     ckpt.wait_until_finished()
     ckpt.close()

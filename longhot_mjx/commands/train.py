@@ -45,6 +45,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers", type=_positive, default=1, help="host processes sampling episodes and building fields"
     )
+    group = parser.add_argument_group(
+        "several processes (hosts)",
+        "one `longhot train` per process with the same arguments; the worlds are split over every device of "
+        "every process and process 0 writes --out, which all of them must see",
+    )
+    group.add_argument(
+        "--distributed",
+        action="store_true",
+        help="join a jax.distributed run (cluster detected by JAX: SLURM, Open MPI, ...; or given below)",
+    )
+    group.add_argument("--coordinator", default=None, metavar="HOST:PORT", help="process 0's address")
+    group.add_argument("--num-processes", type=_positive, default=None, help="processes in the run")
+    group.add_argument("--process-id", type=int, default=None, help="this process's index, from 0")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -61,6 +74,10 @@ def run(args: argparse.Namespace) -> int:
         config = load_train_config(Path(args.out) / "train_config.json", args.overrides)  # JSON is YAML
     else:
         config = load_train_config(args.config, args.overrides)
+    if args.distributed or args.coordinator or args.num_processes or args.process_id is not None:
+        from longhot_mjx.training.distributed import initialize
+
+        initialize(args.coordinator, args.num_processes, args.process_id)
     summary = run_training(
         config,
         args.out,
@@ -74,6 +91,10 @@ def run(args: argparse.Namespace) -> int:
         tensorboard=not args.no_tensorboard,
         workers=args.workers,
     )
+    import jax
+
+    if jax.process_index() > 0:
+        return 0  # process 0 reports for the run
     rate = summary["steps_per_second"]
     print(
         f"{summary['agent']}: {summary['updates']}/{summary['num_updates']} updates, "

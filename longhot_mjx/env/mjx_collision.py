@@ -13,6 +13,7 @@ from collections.abc import Callable
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+import jax
 import jax.numpy as jnp
 from mujoco import mjx
 
@@ -24,8 +25,11 @@ def make_mjx_collides(pool: EpisodePool) -> Callable[[EpisodePool, jnp.ndarray, 
     """A ``(pool, episode, xy (2,)) -> bool ()`` collision test on the template of the pool's slots."""
     model = build_model(pool.slots)
     layout = GeomLayout.for_slots(pool.slots)
-    mx = mjx.put_model(model)
-    d0 = mjx.make_data(mx)
+    # This process's own first device: MJX's default, `jax.devices()[0]`, belongs to process 0 alone when
+    # training runs over several processes (`jax.distributed`).
+    device = jax.local_devices()[0]
+    mx = mjx.put_model(model, device=device)
+    d0 = mjx.make_data(mx, device=device)
     rows = jnp.arange(*layout.scene)
     agent = layout.agent
 

@@ -28,7 +28,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import orbax.checkpoint as ocp
+import numpy as np
 
 from longhot_mjx.agents.networks import (
     KINDS,
@@ -42,7 +42,7 @@ from longhot_mjx.config import config_from_dict, save_config_json, to_dict
 from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.objectnav import ObjectNavConfig
 from longhot_mjx.errors import CheckpointError, LongHotError
-from longhot_mjx.files import save_orbax, staged_folder
+from longhot_mjx.files import orbax_checkpointer, save_orbax, staged_folder
 from longhot_mjx.training.ppo import RunnerState, TrainConfig, Trainer, make_optimizer
 
 FORMAT = 1
@@ -156,7 +156,7 @@ def restore_arrays(path: Path, target: Any) -> Any:
         lambda x: jax.ShapeDtypeStruct(jnp.shape(x), jnp.result_type(x), sharding=device), target
     )
     try:
-        restored = ocp.StandardCheckpointer().restore(path, abstract)
+        restored = orbax_checkpointer().restore(path, abstract)
     except Exception as err:  # orbax raises many kinds for unreadable or mismatched arrays
         raise CheckpointError(
             f"{path}: corrupt or mismatched checkpoint arrays ({type(err).__name__}: {err})"
@@ -265,7 +265,10 @@ def resume_runner(trainer: Trainer, rng: jax.Array, path: str | os.PathLike) -> 
         keys = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
         raise CheckpointError(f"{info.path}: trained with another config; differing keys: {', '.join(keys)}")
     runner = trainer.init(rng)
-    runner = runner.replace(params=params, opt_state=opt_state, update=jnp.asarray(info.step, jnp.int32))
+    # Host copies go in: `place` lays them out over every device of every process (a run over several
+    # processes cannot move this process's device arrays onto the others' devices).
+    params, opt_state = jax.device_get((params, opt_state))
+    runner = runner.replace(params=params, opt_state=opt_state, update=np.asarray(info.step, np.int32))
     return trainer.place(runner)
 
 

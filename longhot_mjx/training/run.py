@@ -10,6 +10,10 @@ The run folder `out` holds:
 `run_training` validates everything it can (config, env config, devices, the folder) before building the
 episode pool or compiling, resumes from the newest complete checkpoint with ``resume=True``, and stops cleanly
 (checkpoint first) after ``max_updates`` updates, after ``time_limit`` seconds, or on SIGTERM/SIGINT.
+
+Over several processes (`longhot_mjx.training.distributed`) every process runs this function on the same
+arguments: the worlds are split over every device of every process, process 0 alone writes the folder, and
+the processes agree on stopping (the first to hit its time limit or a signal stops them all).
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import jax
 from longhot_mjx.config import config_from_dict, save_config_json, to_dict
 from longhot_mjx.errors import CheckpointError, ConfigError
 from longhot_mjx.files import write_json
+from longhot_mjx.training.distributed import any_process, barrier, is_primary
 from longhot_mjx.training.ppo import TrainConfig, build_env, load_task_config, make_train
 
 CHECKPOINT_RE = re.compile(r"^update_(\d{8})$")
@@ -108,7 +113,10 @@ def run_training(
     all_devices = jax.local_devices()
     if devices is not None and not 1 <= devices <= len(all_devices):
         raise ConfigError(f"devices: asked for {devices}, this host has {len(all_devices)}")
-    use = all_devices[: devices or len(all_devices)]
+    processes = jax.process_count()
+    if processes > 1 and devices not in (None, len(all_devices)):
+        raise ConfigError(f"devices: a run over {processes} processes uses every local device of each")
+    use = jax.devices() if processes > 1 else all_devices[: devices or len(all_devices)]
     if config.num_envs % (len(use) * config.num_minibatches):
         raise ConfigError(
             f"num_envs ({config.num_envs}) must be a multiple of num_minibatches x devices "
@@ -123,9 +131,12 @@ def run_training(
     elif ckpts or (out / "progress.csv").exists():
         raise ConfigError(f"{out}: already holds a run; pass --resume to continue it or choose another --out")
 
-    out.mkdir(parents=True, exist_ok=True)
-    save_config_json(config, out / "train_config.json")
-    save_config_json(env_config, out / "env_config.json")
+    barrier("longhot: run folder checked")  # every process has seen the folder before process 0 writes
+    primary = is_primary()
+    if primary:
+        out.mkdir(parents=True, exist_ok=True)
+        save_config_json(config, out / "train_config.json")
+        save_config_json(env_config, out / "env_config.json")
 
     t_build = time.perf_counter()
     env = build_env(config, workers=workers)
@@ -137,17 +148,22 @@ def run_training(
         start = int(runner.update)
     else:
         runner, start = trainer.init(base_key), 0
-    logger = RunLogger(
-        out,
-        config.num_updates,
-        resume_from=start if resume else None,
-        steps_per_update=config.num_envs * config.num_steps,
-        tensorboard=tensorboard,
-        every=log_every,
+    logger = (
+        RunLogger(
+            out,
+            config.num_updates,
+            resume_from=start if resume else None,
+            steps_per_update=config.num_envs * config.num_steps,
+            tensorboard=tensorboard,
+            every=log_every,
+        )
+        if primary
+        else _NoLogger()
     )
+    where = f" in {processes} processes" if processes > 1 else ""
     logger.message(
         f"{config.agent}: {config.num_updates} updates of {config.num_envs} worlds x {config.num_steps} "
-        f"steps on {len(use)} device(s) ({provenance.device()}); "
+        f"steps on {len(use)} device(s){where} ({provenance.device()}); "
         + (f"resumed at update {start}" if start else "from scratch")
         + f"; pool and trainer built in {time.perf_counter() - t_build:.1f} s"
     )
@@ -181,11 +197,15 @@ def run_training(
             if max_updates is not None and done_here >= max_updates:
                 stopped = f"max_updates {max_updates}"
             stopped = stopped or stop.reason
+            if any_process(stopped is not None):
+                stopped = stopped or "another process stopped"
             if update % checkpoint_every == 0 or update == config.num_updates or stopped:
-                save_runner(out / "checkpoints" / checkpoint_name(update), runner, config, env_config)
+                if primary:
+                    save_runner(out / "checkpoints" / checkpoint_name(update), runner, config, env_config)
+                    for _, p in list_checkpoints(out)[:-keep]:
+                        shutil.rmtree(p, ignore_errors=True)
+                barrier(f"longhot: checkpoint {update} saved")
                 last_saved = update
-                for _, p in list_checkpoints(out)[:-keep]:
-                    shutil.rmtree(p, ignore_errors=True)
             if stopped:
                 logger.message(f"stopped ({stopped}) after update {update}; checkpoint saved")
                 break
@@ -208,8 +228,24 @@ def run_training(
         "steps_per_second": sorted(rates)[len(rates) // 2] if rates else None,
         "final_metrics": metrics,
         "devices": len(use),
+        "processes": processes,
         "device": provenance.device(),
         "commit": provenance.commit(),
     }
-    write_json(out / "summary.json", summary)
+    if primary:
+        write_json(out / "summary.json", summary)
+    barrier("longhot: run finished")
     return summary
+
+
+class _NoLogger:
+    """The logger of processes other than 0: their metrics are the same, process 0 writes them."""
+
+    def log(self, metrics: dict[str, float]) -> None:
+        pass
+
+    def message(self, text: str) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
