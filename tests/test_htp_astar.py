@@ -307,3 +307,15 @@ def test_unreachable_and_snapped_goals_are_reported(sim):
     assert nav.status == REACHED and nav.snapped
     with pytest.raises(ValueError, match="before set_goal"):
         PointNavController().step(m, [0.0, 0.0, 0.0])
+
+
+def test_passable_cells_are_the_finite_cells_of_the_cost_map():
+    rng = np.random.default_rng(3)
+    for unknown_cost in (None, 3.0):
+        config = PlannerConfig(unknown_cost=unknown_cost)
+        for _ in range(5):
+            state = rng.choice(np.array([FREE, OCCUPIED, UNKNOWN], np.int8), size=(30, 40), p=[0.6, 0.2, 0.2])
+            win = MapWindow.from_state(state, CELL)
+            passable = astar.passable_cells(win, config)
+            np.testing.assert_array_equal(passable, np.isfinite(astar.cost_map(win, config)))
+            assert 0 < passable.sum() < passable.size

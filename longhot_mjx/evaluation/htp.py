@@ -239,6 +239,11 @@ def _agent_process(conn, slots: Sequence[int], htp_config: HTPConfig, colour_nav
     """A worker process holding the agents of `slots` (see `_ProcessAgents`)."""
     import traceback
 
+    import cv2
+
+    # One thread each: the agent processes already fill the cores, and OpenCV's pool of one thread per
+    # core in every one of them would contend for the cores on the map operations.
+    cv2.setNumThreads(1)
     agents = _Agents(slots, htp_config, colour_nav)
     conn.send(("ready", None))
     while True:

@@ -109,13 +109,20 @@ class Plan:
     window: MapWindow
 
 
+def passable_cells(window: MapWindow, config: PlannerConfig | None = None) -> np.ndarray:
+    """bool ``(h, w)``: the cells `cost_map` leaves finite, without its clearance costs (cheaper)."""
+    config = config or PlannerConfig()
+    passable = ~window.inflated & (window.state == FREE)
+    if config.unknown_cost is not None:
+        passable |= ~window.inflated & (window.state == UNKNOWN)
+    return passable
+
+
 def cost_map(window: MapWindow, config: PlannerConfig | None = None) -> np.ndarray:
     """float32 ``(h, w)`` cell weights (>= 1) for pyastar2d, ``inf`` where blocked (see module docstring)."""
     config = config or PlannerConfig()
     free = ~window.inflated & (window.state == FREE)
-    passable = free.copy()
-    if config.unknown_cost is not None:
-        passable |= ~window.inflated & (window.state == UNKNOWN)
+    passable = passable_cells(window, config)
     weights = np.full(window.shape, np.inf, np.float32)
     weights[free] = 1.0
     if config.unknown_cost is not None:
@@ -358,7 +365,7 @@ class PointNavController:
             self._goal = g
             self._plan = None
 
-    def _replan(self, window: MapWindow, xy: np.ndarray, weights: np.ndarray) -> None:
+    def _replan(self, window: MapWindow, xy: np.ndarray, weights: np.ndarray | None = None) -> None:
         assert self._goal is not None
         self._plan = plan_path(window, xy, self._goal, self.planner, weights)
         self._path_global = None if self._plan is None else window.to_global(self._plan.cells)
@@ -405,8 +412,9 @@ class PointNavController:
             explored_map.mark_obstacle(xy + reach * np.array([math.cos(yaw), math.sin(yaw)]))
 
         window = explored_map.window(cfg.window_margin)
-        weights = cost_map(window, self.planner)
-        passable = np.isfinite(weights)
+        # The weights (a distance transform of the window) only when a plan is made; every step needs
+        # only which cells are passable.
+        passable = passable_cells(window, self.planner)
         self._since_plan += 1
         replanned = False
         if (
@@ -415,18 +423,18 @@ class PointNavController:
             or self._since_plan >= cfg.replan_every
             or self._path_blocked(window, passable)
         ):
-            self._replan(window, xy, weights)
+            self._replan(window, xy)
             replanned = True
         if self._plan is not None and not replanned:
             if self._deviation(window, xy) > cfg.max_deviation:
-                self._replan(window, xy, weights)
+                self._replan(window, xy)
                 replanned = True
         if self._plan is None:
             return self._emit(None, UNREACHABLE, pose, collided=collided)
 
         if float(np.hypot(*(self._plan.goal_xy - xy))) <= cfg.goal_tolerance:
             if self._plan.snapped and not replanned:  # the map may now show a way further
-                self._replan(window, xy, weights)
+                self._replan(window, xy)
                 if self._plan is None:
                     return self._emit(None, UNREACHABLE, pose, collided=collided)
             if float(np.hypot(*(self._plan.goal_xy - xy))) <= cfg.goal_tolerance:
@@ -491,6 +499,7 @@ __all__ = [
     "PointNavController",
     "astar",
     "cost_map",
+    "passable_cells",
     "face_heading",
     "path_cost",
     "plan_path",
