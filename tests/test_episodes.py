@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from longhot_mjx.errors import ConfigError, EpisodeError
@@ -77,17 +77,19 @@ def check_episode_independently(ep: E.Episode) -> None:
             assert np.hypot(*(objs[i] - objs[j])) > 2 * OBJECT_RADIUS
     assert np.min(np.hypot(*(objs - ep.container).T)) >= 1.0 - 1e-9
     assert np.min(np.hypot(*(np.vstack([objs, ep.container]) - ep.start_position).T)) >= 1.0 - 1e-9
-    # G_ref by brute force over whole-grid FMM fields from the container and every target; the same legs
-    # by Dijkstra bound it from above and (octile bias) from below.
+    # G_ref over whole-grid FMM fields from the container and every target, along the stored order, which
+    # must be greedy: each target is the nearest remaining one up to the marching error (two fields seen from
+    # either end differ by centimetres, so a near tie may go either way, and then the totals differ by
+    # metres). The same legs by Dijkstra bound it from above and (octile bias) from below.
     c_dij, c_fmm = grid.dijkstra_field(ep.container), grid.geodesic_field(ep.container)
     legs, dij = [at(c_fmm, ep.start_position)], [at(c_dij, ep.start_position)]
-    prev, remaining, order = (c_dij, c_fmm), list(range(k)), []
-    while remaining:
-        d = [at(prev[1], ep.targets[j]) for j in remaining]
-        j = remaining.pop(int(np.argmin(d)))
-        legs.append(min(d))
+    prev, remaining, order = (c_dij, c_fmm), list(range(k)), list(ep.reference_order)
+    for j in order:
+        d = {r: at(prev[1], ep.targets[r]) for r in remaining}
+        assert d[j] <= min(d.values()) + SLACK, (j, d)
+        legs.append(d[j])
         dij.append(at(prev[0], ep.targets[j]))
-        order.append(j)
+        remaining.remove(j)
         prev = target_fields[j]
     legs.append(at(goal_fmm, ep.targets[order[-1]]))
     dij.append(at(goal_dij, ep.targets[order[-1]]))
@@ -145,6 +147,8 @@ def test_bad_levels_file(tmp_path):
     seed=st.integers(0, 2**31 - 1),
     index=st.integers(0, 10**6),
 )
+# A near tie in G_ref's greedy order: after the first target, the next two candidates are 4 mm apart.
+@example(level="default", k=6, seed=761871, index=31840)
 def test_sampled_episodes_satisfy_every_constraint(level, k, seed, index):
     ep = E.sample_episode("test", level, k, seed, index)
     assert ep.episode_id == f"test-{level}-k{k}-s{seed}-{index:06d}"
