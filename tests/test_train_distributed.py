@@ -45,12 +45,13 @@ def _train(out: Path, processes: int, *extra: str) -> list[str]:
         for i in range(processes)
     ]
     logs = []
-    for p in procs:
-        try:
+    try:
+        for p in procs:
             logs.append(p.communicate(timeout=420)[0])
-        finally:
-            for q in procs:
-                q.kill()
+    finally:  # a process that failed or hung leaves none behind
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
     for p, log in zip(procs, logs, strict=True):
         assert p.returncode == 0, log[-3000:]
     return logs
