@@ -35,6 +35,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import cv2
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -239,8 +240,6 @@ def _agent_process(conn, slots: Sequence[int], htp_config: HTPConfig, colour_nav
     """A worker process holding the agents of `slots` (see `_ProcessAgents`)."""
     import traceback
 
-    import cv2
-
     # One thread each: the agent processes already fill the cores, and OpenCV's pool of one thread per
     # core in every one of them would contend for the cores on the map operations.
     cv2.setNumThreads(1)
@@ -373,6 +372,9 @@ def evaluate_htp_pool(
         raise ConfigError(f"processes must be >= 0, got {processes}")
     owners = processes + 1
     hosts: list[_Agents | _ProcessAgents] = [_Agents(range(0, b, owners), htp_config, colour_nav)]
+    cv2_threads = cv2.getNumThreads()
+    if processes > 0:
+        cv2.setNumThreads(1)  # this process's agents beside the agent processes: one thread each, as theirs
     try:
         workers = [_ProcessAgents(range(w, b, owners), htp_config, colour_nav) for w in range(1, owners)]
         hosts += workers
@@ -383,6 +385,7 @@ def evaluate_htp_pool(
     finally:
         for h in hosts:
             h.close()
+        cv2.setNumThreads(cv2_threads)
 
 
 def _run(
