@@ -18,9 +18,9 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import time
 
 import jax
+from bench_train import time_updates
 
 from longhot_mjx import provenance
 from longhot_mjx.training.ppo import build_env, load_train_config, make_train
@@ -32,14 +32,8 @@ CURVE = ("episode_return", "success", "loss", "policy_loss", "value_loss", "entr
 def run(cfg, env, n: int, updates: int) -> tuple[float, float, list[dict[str, float]]]:
     """(median update s, first update s, per-update metrics) of `updates` + 1 updates on n devices."""
     trainer = make_train(cfg, env, devices=jax.devices()[:n])
-    runner = trainer.init(jax.random.PRNGKey(cfg.seed))
-    history, times = [], []
-    for _ in range(updates + 1):
-        t0 = time.perf_counter()
-        runner, m = trainer.update(runner)
-        history.append({k: float(v) for k, v in jax.device_get(m).items()})
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times[1:]), times[0], history
+    first_s, times, history = time_updates(trainer, jax.random.PRNGKey(cfg.seed), updates)
+    return statistics.median(times), first_s, history
 
 
 def curve_gap(a: list[dict[str, float]], b: list[dict[str, float]]) -> float:

@@ -50,17 +50,7 @@ def main() -> None:
         if args.memory:
             report(args.out, memory_row(cfg, trainer))
             continue
-        runner = trainer.init(jax.random.PRNGKey(0))
-        t0 = time.perf_counter()
-        runner, m = trainer.update(runner)
-        jax.device_get(m)
-        compile_s = time.perf_counter() - t0
-        times = []
-        for _ in range(args.updates):
-            t0 = time.perf_counter()
-            runner, m = trainer.update(runner)
-            jax.device_get(m)
-            times.append(time.perf_counter() - t0)
+        compile_s, times, _ = time_updates(trainer, jax.random.PRNGKey(0), args.updates)
         row = {
             "bench": "train",
             "agent": cfg.agent,
@@ -84,7 +74,21 @@ def main() -> None:
             flush=True,
         )
         report(args.out, row)
-        del trainer, runner
+        del trainer
+
+
+def time_updates(trainer, rng, updates: int) -> tuple[float, list[float], list[dict[str, float]]]:
+    """(first update s, the next `updates` update times in s, every update's metrics) of a fresh run.
+
+    Each update is timed until its metrics reach the host; the first one compiles."""
+    runner = trainer.init(rng)
+    times, history = [], []
+    for _ in range(updates + 1):
+        t0 = time.perf_counter()
+        runner, m = trainer.update(runner)
+        history.append({k: float(v) for k, v in jax.device_get(m).items()})
+        times.append(time.perf_counter() - t0)
+    return times[0], times[1:], history
 
 
 def memory_row(cfg, trainer) -> dict:

@@ -17,7 +17,7 @@ import pytest
 from test_cli_train import NOMAP, TINY
 
 # Columns that are not timings: they must agree between the runs.
-TIMING = {"steps_per_second", "wall_time", "time"}
+TIMING = {"steps_per_second", "wall_time"}
 
 
 def _free_port() -> int:
@@ -100,9 +100,10 @@ def test_two_processes_match_one_and_resume(tmp_path):
     assert sorted(p.name for p in (two / "checkpoints").iterdir()) == ["update_00000003", "update_00000006"]
 
 
-def test_partial_process_arguments_are_refused(capsys):
+def test_partial_process_arguments_are_refused(tmp_path, capsys):
     from longhot_mjx.cli import main
 
-    assert main(["train", "--config", str(NOMAP), "--out", "unused", "--num-processes", "2"]) == 2
+    out = tmp_path / "run"
+    assert main(["train", "--config", str(NOMAP), "--out", str(out), "--num-processes", "2"]) == 2
     assert "go together" in capsys.readouterr().err
-    assert not Path("unused").exists()
+    assert not out.exists()

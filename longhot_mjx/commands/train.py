@@ -91,9 +91,9 @@ def run(args: argparse.Namespace) -> int:
         tensorboard=not args.no_tensorboard,
         workers=args.workers,
     )
-    import jax
+    from longhot_mjx.training.distributed import is_primary
 
-    if jax.process_index() > 0:
+    if not is_primary():
         return 0  # process 0 reports for the run
     rate = summary["steps_per_second"]
     print(

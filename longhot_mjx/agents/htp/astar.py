@@ -109,20 +109,22 @@ class Plan:
     window: MapWindow
 
 
+def _free_and_passable(window: MapWindow, config: PlannerConfig) -> tuple[np.ndarray, np.ndarray]:
+    free = ~window.inflated & (window.state == FREE)
+    if config.unknown_cost is None:
+        return free, free
+    return free, free | (~window.inflated & (window.state == UNKNOWN))
+
+
 def passable_cells(window: MapWindow, config: PlannerConfig | None = None) -> np.ndarray:
     """bool ``(h, w)``: the cells `cost_map` leaves finite, without its clearance costs (cheaper)."""
-    config = config or PlannerConfig()
-    passable = ~window.inflated & (window.state == FREE)
-    if config.unknown_cost is not None:
-        passable |= ~window.inflated & (window.state == UNKNOWN)
-    return passable
+    return _free_and_passable(window, config or PlannerConfig())[1]
 
 
 def cost_map(window: MapWindow, config: PlannerConfig | None = None) -> np.ndarray:
     """float32 ``(h, w)`` cell weights (>= 1) for pyastar2d, ``inf`` where blocked (see module docstring)."""
     config = config or PlannerConfig()
-    free = ~window.inflated & (window.state == FREE)
-    passable = passable_cells(window, config)
+    free, passable = _free_and_passable(window, config)
     weights = np.full(window.shape, np.inf, np.float32)
     weights[free] = 1.0
     if config.unknown_cost is not None:
