@@ -25,7 +25,7 @@ from longhot_mjx import provenance
 from longhot_mjx.env.config import load_env_config
 from longhot_mjx.env.pool import build_pool
 from longhot_mjx.evaluation.htp import HTP_METHODS, RunStats, evaluate_htp_pool, make_setup
-from longhot_mjx.evaluation.htp_step import init_batch, step_batch
+from longhot_mjx.evaluation.htp_step import CONTROL_ROWS, init_batch, step_controls
 from longhot_mjx.scenes.episodes import sample_episodes
 
 
@@ -34,9 +34,8 @@ def warm_up(setup, pool, sizes) -> None:
     for m in sorted(set(sizes)):
         idx = jnp.zeros(m, jnp.int32)
         batch, _ = init_batch(setup.spec, pool, setup.params, idx, idx)
-        z = jnp.zeros(m, jnp.int32)
-        f = jnp.zeros(m, bool)
-        out = step_batch(setup.spec, pool, setup.params, batch, z, z, f, f, z, z, jax.random.PRNGKey(0))[1]
+        controls = jnp.zeros((len(CONTROL_ROWS), m), jnp.int32)
+        out = step_controls(setup.spec, pool, setup.params, batch, controls, jax.random.PRNGKey(0))[1]
         jax.block_until_ready(out)
 
 
@@ -65,6 +64,9 @@ def measure(
         "host_ms_per_agent_step": round(1000 * stats.host_seconds / max(stats.agent_steps, 1), 2),
         "wait_ms_per_call": round(1000 * stats.wait_seconds / max(stats.device_calls, 1), 2),
         "dispatch_ms_per_call": round(1000 * stats.dispatch_seconds / max(stats.device_calls, 1), 2),
+        "agent_steps_per_call": round(stats.agent_steps / max(stats.device_calls, 1), 1),
+        # The agent processes' share of the run spent stepping agents (1.0: never waiting).
+        "worker_busy": round(stats.worker_seconds / (processes * stats.seconds), 3) if processes else None,
         "success": float(np.mean([r["success"] for r in records])),
     }
 

@@ -341,8 +341,9 @@ def test_records_do_not_depend_on_batch_groups_or_processes(tiny):
     pool = build_pool(eps)
     config = EnvConfig(num_objects=3, collision="analytic", max_steps=60)
     a = evaluate_htp_pool(ORACLE_COLOUR, pool, config, batch_size=2, groups=2)  # two groups of one slot
-    # One slot, refilled, its agent in a worker process.
-    b = evaluate_htp_pool(ORACLE_COLOUR, pool, config, batch_size=1, groups=1, processes=1)
+    # One group of two slots, one refilled, each slot's agent in its own process: each call steps the
+    # slots whose agent has decided.
+    b = evaluate_htp_pool(ORACLE_COLOUR, pool, config, batch_size=2, groups=1, processes=2)
     assert a == b and [r["episode_id"] for r in a] == ["tiny-0", "tiny-1", "tiny-2"]
     assert all(r["steps"] <= 60 for r in a)
 

@@ -91,6 +91,32 @@ def test_delegated_steps_execute_the_object_nav_policy(tiny, tmp_path):
     assert int(again["executed"][0]) == executed[0]  # same key, same episode index and step: same action
 
 
+def test_a_world_left_out_of_a_call_keeps_its_state(tiny):
+    """`step_batch`'s ``active``: the worlds left out do not step (same state, ``executed`` -1); the others
+    step as in a call of all of them; `step_controls` (packed inputs) gives the same outputs."""
+    _, pool = tiny
+    spec = hs.StepSpec(env=EnvConfig(num_objects=3, collision="analytic"))
+    idx = jnp.zeros(2, jnp.int32)
+    batch, _ = hs.init_batch(spec, pool, {}, idx, jnp.array([0, 1], jnp.int32))
+    key = jax.random.PRNGKey(0)
+    fwd = jnp.zeros(2, jnp.int32)  # FORWARD for both
+    f = jnp.zeros(2, bool)
+    full, out_full = hs.step_batch(spec, pool, {}, batch, fwd, fwd, f, f, fwd, fwd, key)
+    only0 = jnp.array([True, False])
+    part, out_part = hs.step_batch(spec, pool, {}, batch, fwd, fwd, f, f, fwd, fwd, key, only0)
+    w0, w_full, w_part = (b.state.pipeline_state for b in (batch, full, part))
+    assert int(w_part.step[0]) == int(w_full.step[0]) == 1 and int(w_part.step[1]) == 0
+    for a, b0, b1 in zip(jax.tree.leaves(w_part), jax.tree.leaves(w_full), jax.tree.leaves(w0), strict=True):
+        np.testing.assert_array_equal(np.asarray(a)[0], np.asarray(b0)[0])  # stepped as in the full call
+        np.testing.assert_array_equal(np.asarray(a)[1], np.asarray(b1)[1])  # left as it was
+    np.testing.assert_array_equal(np.asarray(part.depth[1]), np.asarray(batch.depth[1]))
+    assert np.asarray(out_part["executed"]).tolist() == [0, -1]
+    controls = jnp.stack([fwd, fwd, fwd, fwd, fwd, fwd, jnp.array([1, 0], jnp.int32)])
+    packed = hs.step_controls(spec, pool, {}, batch, controls, key)[1]
+    for a, b in zip(jax.tree.leaves(packed), jax.tree.leaves(out_part), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
 def test_evaluate_command_runs_htp_and_is_deterministic(tmp_path, capsys):
     argv = ["evaluate", "--method", ORACLE_COLOUR, "--split", "test", "--episodes", "1", "--workers", "1"]
     argv += ["--set", "max_steps=30", "--set", "collision=analytic", "--batch", "1", "--early-termination"]

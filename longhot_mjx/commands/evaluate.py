@@ -60,14 +60,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--processes",
         type=_non_negative,
         default=None,
-        help="htp-*: extra processes that step a share of the worlds' agents (e.g. cores - 1; default 0); "
-        "the records do not depend on it",
+        help="htp-*: processes that hold the worlds' agents while this one drives the device (e.g. cores - 1; "
+        "default 0: the agents in this process); the records do not depend on it",
     )
     parser.add_argument(
         "--groups",
         type=_positive,
         default=None,
-        help="htp-*: slot groups stepped in turn, so device and host work overlap (default 2)",
+        help="htp-*: cohorts of each process's worlds, so device and host work overlap (default 2)",
     )
     parser.add_argument(
         "--pool-episodes",

@@ -30,7 +30,9 @@ and depend only on the episode, the method, its checkpoints and the seed, not on
 from __future__ import annotations
 
 import dataclasses
+import queue
 import time
+from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -48,7 +50,7 @@ from longhot_mjx.agents.htp.agent import (
     HTPObservation,
 )
 from longhot_mjx.agents.htp.astar import ControllerConfig
-from longhot_mjx.env.config import TURN_LEFT, EnvConfig
+from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.pool import EpisodePool, build_pool
 from longhot_mjx.errors import CheckpointError, ConfigError
 from longhot_mjx.evaluation.evaluate import (
@@ -59,7 +61,7 @@ from longhot_mjx.evaluation.evaluate import (
     summarize,
     with_range,
 )
-from longhot_mjx.evaluation.htp_step import StepSpec, init_batch, step_batch
+from longhot_mjx.evaluation.htp_step import CONTROL_ROWS, StepSpec, init_batch, step_controls
 
 
 @dataclasses.dataclass(frozen=True)
@@ -201,6 +203,10 @@ def host_observation(out: dict[str, np.ndarray], j: int) -> HTPObservation:
 
 
 _OBS_KEYS = ("depth", "odometry", "hand", "goal_state", "closeness", "collided", "detections")
+#: Seconds between liveness checks of the agent processes while waiting for their decisions.
+_POLL_SECONDS = 1.0
+
+Decisions = list[tuple[int, int, bool]]  # (action, nav_target, nav_reset) per slot of a job
 
 
 def make_agent(htp_config: HTPConfig, colour_nav: bool) -> HTPAgent:
@@ -208,27 +214,7 @@ def make_agent(htp_config: HTPConfig, colour_nav: bool) -> HTPAgent:
     return HTPAgent(htp_config, ColourObjectNav(htp_config.min_detection_pixels) if colour_nav else None)
 
 
-class _Agents:
-    """The agents of some slots, stepped in this process: `submit` steps them, `collect` returns decisions."""
-
-    def __init__(self, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool):
-        self.agents = {int(s): make_agent(htp_config, colour_nav) for s in slots}
-        self._done: list[tuple[int, int, bool]] = []
-
-    def reset(self, slot: int, colours: np.ndarray) -> None:
-        self.agents[int(slot)].reset(colours)
-
-    def submit(self, slots: Sequence[int], obs: dict[str, np.ndarray]) -> None:
-        self._done = _step_agents(self.agents, slots, obs)
-
-    def collect(self) -> list[tuple[int, int, bool]]:
-        return self._done
-
-    def close(self) -> None:
-        pass
-
-
-def _step_agents(agents: dict[int, HTPAgent], slots: Sequence[int], obs: dict[str, np.ndarray]):
+def _step_agents(agents: dict[int, HTPAgent], slots: Sequence[int], obs: dict[str, np.ndarray]) -> Decisions:
     out = []
     for j, s in enumerate(slots):
         d = agents[int(s)].step(host_observation(obs, j))
@@ -236,86 +222,157 @@ def _step_agents(agents: dict[int, HTPAgent], slots: Sequence[int], obs: dict[st
     return out
 
 
-def _agent_process(conn, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool) -> None:
-    """A worker process holding the agents of `slots` (see `_ProcessAgents`)."""
+class _Agents:
+    """The agents of some slots in this process. `submit` queues a job (slots and their observations),
+    `run_one` steps the oldest queued job and returns its slots and decisions."""
+
+    def __init__(self, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool):
+        self.agents = {int(s): make_agent(htp_config, colour_nav) for s in slots}
+        self._jobs: deque[tuple[np.ndarray, dict[str, np.ndarray]]] = deque()
+
+    def reset(self, slot: int, colours: np.ndarray) -> None:
+        self.agents[int(slot)].reset(colours)
+
+    def submit(self, slots: np.ndarray, obs: dict[str, np.ndarray]) -> None:
+        self._jobs.append((slots, obs))
+
+    @property
+    def queued(self) -> int:
+        return len(self._jobs)
+
+    def run_one(self) -> tuple[np.ndarray, Decisions]:
+        slots, obs = self._jobs.popleft()
+        return slots, _step_agents(self.agents, slots, obs)
+
+    def close(self) -> None:
+        pass
+
+
+def _agent_process(inbox, outbox, worker: int, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool):
+    """A worker process holding the agents of `slots` (see `_ProcessAgents`): steps each job of `inbox`
+    and puts ``("ok", worker, (slots, decisions), busy seconds)`` on `outbox`."""
     import traceback
 
     # One thread each: the agent processes already fill the cores, and OpenCV's pool of one thread per
     # core in every one of them would contend for the cores on the map operations.
     cv2.setNumThreads(1)
     agents = _Agents(slots, htp_config, colour_nav)
-    conn.send(("ready", None))
+    outbox.put(("ready", worker, None, 0.0))
     while True:
-        msg = conn.recv()
+        msg = inbox.get()
         if msg is None:
             return
         resets, step_slots, obs = msg
+        t0 = time.perf_counter()
         try:
             for slot, colours in resets:
                 agents.reset(slot, colours)
-            agents.submit(step_slots, obs)
-            conn.send(("ok", agents.collect()))
+            decisions = _step_agents(agents.agents, step_slots, obs)
+            outbox.put(("ok", worker, (step_slots, decisions), time.perf_counter() - t0))
         except Exception:  # report to the parent, which raises
-            conn.send(("error", traceback.format_exc()))
+            outbox.put(("error", worker, traceback.format_exc(), 0.0))
 
 
 class _ProcessAgents:
-    """The agents of some slots in a worker process (spawned: the parent runs JAX's threads)."""
+    """The agents of some slots in a worker process (spawned: the parent runs JAX's threads). Jobs go
+    through the worker's own queue (`submit` does not wait for the worker), decisions come back on the
+    queue shared by all workers (`_Workers.get`)."""
 
-    def __init__(self, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool):
-        import multiprocessing
-
-        ctx = multiprocessing.get_context("spawn")
-        self._conn, child = ctx.Pipe()
+    def __init__(
+        self, ctx, outbox, worker: int, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool
+    ):
+        self._inbox = ctx.Queue()
         self._proc = ctx.Process(
-            target=_agent_process, args=(child, list(map(int, slots)), htp_config, colour_nav), daemon=True
+            target=_agent_process,
+            args=(self._inbox, outbox, worker, list(map(int, slots)), htp_config, colour_nav),
+            daemon=True,
         )
         self._proc.start()
         self._resets: list[tuple[int, np.ndarray]] = []
+        self.outstanding = 0  # jobs submitted and not answered
 
-    def wait_ready(self) -> None:
-        """Block until the worker has imported its modules and built its agents."""
-        status, _ = self._conn.recv()
-        if status != "ready":
-            raise RuntimeError("an HTP agent process did not start")
+    @property
+    def alive(self) -> bool:
+        return self._proc.is_alive()
 
     def reset(self, slot: int, colours: np.ndarray) -> None:
         self._resets.append((int(slot), np.asarray(colours)))
 
-    def submit(self, slots: Sequence[int], obs: dict[str, np.ndarray]) -> None:
-        self._conn.send((self._resets, list(map(int, slots)), obs))
+    def submit(self, slots: np.ndarray, obs: dict[str, np.ndarray]) -> None:
+        self._inbox.put((self._resets, slots, obs))
         self._resets = []
-
-    def collect(self) -> list[tuple[int, int, bool]]:
-        status, value = self._conn.recv()
-        if status != "ok":
-            raise RuntimeError(f"an HTP agent process failed:\n{value}")
-        return value
+        self.outstanding += 1
 
     def close(self) -> None:
         try:
-            self._conn.send(None)
-        except (BrokenPipeError, OSError):
+            self._inbox.put(None)
+        except (ValueError, OSError):
             pass
         self._proc.join(timeout=5)
         if self._proc.is_alive():
             self._proc.terminate()
+        self._inbox.cancel_join_thread()
 
 
-@dataclasses.dataclass
-class _Group:
-    """One group of slots: its pool episodes, device batch and pending outputs."""
+class _Workers:
+    """The agent processes and their shared queue of decisions."""
 
-    slots: np.ndarray  # int (G,) slot numbers
-    batch: Any = None
-    out: Any = None
-    episode: np.ndarray | None = None  # int (G,) evaluation index of each slot's episode, -1 when idle
+    def __init__(self, slot_sets: Sequence[Sequence[int]], htp_config: HTPConfig, colour_nav: bool):
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        self._outbox = ctx.Queue()
+        self.procs: list[_ProcessAgents] = []
+        try:
+            for w, slots in enumerate(slot_sets):
+                self.procs.append(_ProcessAgents(ctx, self._outbox, w, slots, htp_config, colour_nav))
+            for _ in self.procs:
+                status, _, _, _ = self._get(timeout=None)
+                if status != "ready":
+                    raise RuntimeError("an HTP agent process did not start")
+        except BaseException:
+            self.close()
+            raise
+
+    @property
+    def outstanding(self) -> int:
+        return sum(p.outstanding for p in self.procs)
+
+    def _get(self, timeout: float | None):
+        """The next message of the shared queue; raises if a worker died while we wait."""
+        while True:
+            try:
+                return self._outbox.get(timeout=_POLL_SECONDS if timeout is None else timeout)
+            except queue.Empty:
+                if any(not p.alive for p in self.procs):
+                    raise RuntimeError("an HTP agent process died") from None
+                if timeout is not None:
+                    raise
+
+    def get(self, block: bool) -> tuple[np.ndarray, Decisions, float] | None:
+        """One worker's answered job (slots, decisions, its busy seconds), or None if none is waiting and
+        not `block`."""
+        try:
+            status, w, value, busy = self._get(None if block else 0.0)
+        except queue.Empty:
+            return None
+        if status != "ok":
+            raise RuntimeError(f"an HTP agent process failed:\n{value}")
+        self.procs[w].outstanding -= 1
+        slots, decisions = value
+        return slots, decisions, busy
+
+    def close(self) -> None:
+        for p in self.procs:
+            p.close()
+        self._outbox.cancel_join_thread()
 
 
 @dataclasses.dataclass
 class RunStats:
-    """Counts of a run: agent steps (one world, one step); seconds in the agents, waiting for the device's
-    outputs, dispatching device calls, and in all."""
+    """Counts of a run: agent steps (one world, one step) and device calls; seconds stepping agents in
+    this process or waiting for the agent processes (`host_seconds`), waiting for the device's outputs,
+    dispatching device calls, and in all; the agent processes' busy seconds, summed."""
 
     agent_steps: int = 0
     device_calls: int = 0
@@ -323,6 +380,7 @@ class RunStats:
     wait_seconds: float = 0.0
     dispatch_seconds: float = 0.0
     seconds: float = 0.0
+    worker_seconds: float = 0.0
 
     @property
     def agent_steps_per_second(self) -> float:
@@ -348,11 +406,13 @@ def evaluate_htp_pool(
     """Per-episode records (as `evaluation.evaluate.evaluate_pool`'s) of HTP method `method` on `pool`.
 
     Args:
-      batch_size: worlds stepped at once (slots). groups: slot groups stepped in turn (see module doc).
+      batch_size: worlds stepped together (slots). groups: device groups the slots are split into (see
+        `_run`): the host steps one group's agents while the device steps another group.
       setup: an already loaded `make_setup` result (else loaded from `checkpoint` / `closeness`).
       stats: filled with the run's counts and timings if given.
-      processes: worker processes that step a share of the agents beside this one (slot ``s`` goes to
-        process ``s % (processes + 1)``, 0 being this one); the records do not depend on it.
+      processes: worker processes holding the agents (slot ``s`` in process ``s % processes``), this
+        process only dispatching device calls; 0: every agent in this process. The records do not
+        depend on it.
       index_offset: pool episode ``e`` is episode ``index_offset + e`` of the evaluation (keys its
         object-nav sampling), for a pool that holds a later part of the evaluated episodes.
     """
@@ -362,117 +422,189 @@ def evaluate_htp_pool(
         )
     if batch_size < 1 or groups < 1:
         raise ConfigError(f"batch_size and groups must be >= 1, got {batch_size} and {groups}")
-    setup = setup or make_setup(method, config, checkpoint, closeness)
-    htp_config = htp_config or htp_config_for(config)
-    spec, params = setup.spec, setup.params
-    colour_nav = setup.method.colour_nav
-    n = pool.size
-    b = min(batch_size, n)
     if processes < 0:
         raise ConfigError(f"processes must be >= 0, got {processes}")
-    owners = processes + 1
-    hosts: list[_Agents | _ProcessAgents] = [_Agents(range(0, b, owners), htp_config, colour_nav)]
+    setup = setup or make_setup(method, config, checkpoint, closeness)
+    htp_config = htp_config or htp_config_for(config)
+    colour_nav = setup.method.colour_nav
+    b = min(batch_size, pool.size)
+    stats = stats if stats is not None else RunStats()
+    if processes == 0:
+        return _run(
+            pool,
+            setup.spec,
+            setup.params,
+            _Agents(range(b), htp_config, colour_nav),
+            None,
+            b,
+            groups,
+            seed,
+            stats,
+            index_offset,
+        )
+    p = min(processes, b)
     cv2_threads = cv2.getNumThreads()
-    if processes > 0:
-        cv2.setNumThreads(1)  # this process's agents beside the agent processes: one thread each, as theirs
+    cv2.setNumThreads(1)  # beside the agent processes' cores (restored afterwards)
+    workers = None
     try:
-        workers = [_ProcessAgents(range(w, b, owners), htp_config, colour_nav) for w in range(1, owners)]
-        hosts += workers
-        for w in workers:
-            w.wait_ready()
-        stats = stats if stats is not None else RunStats()
-        return _run(pool, spec, params, hosts, b, groups, seed, stats, index_offset)
+        workers = _Workers([range(w, b, p) for w in range(p)], htp_config, colour_nav)
+        return _run(pool, setup.spec, setup.params, None, workers, b, groups, seed, stats, index_offset)
     finally:
-        for h in hosts:
-            h.close()
+        if workers is not None:
+            workers.close()
         cv2.setNumThreads(cv2_threads)
 
 
+# Phases of a slot in `_run`.
+_AGENT, _READY, _DEVICE, _IDLE = 0, 1, 2, 3
+
+
+@dataclasses.dataclass
+class _Group:
+    """One device group of slots: its batch state and the call in flight (outputs, the slots it steps)."""
+
+    slots: np.ndarray  # int (G,) slot numbers, ascending
+    batch: Any = None
+    flight: tuple[Any, np.ndarray] | None = None  # device outputs, rows of `slots` they answer
+    call: int = -1  # the number of the call in flight (calls are numbered in the order they were sent)
+
+
 def _run(
-    pool, spec, params, hosts, b: int, groups: int, seed: int, stats: RunStats, offset: int = 0
+    pool,
+    spec,
+    params,
+    local: _Agents | None,
+    workers: _Workers | None,
+    b: int,
+    groups: int,
+    seed: int,
+    stats: RunStats,
+    offset: int = 0,
 ) -> list[dict[str, Any]]:
-    """The loop of `evaluate_htp_pool` over `hosts` (agents of slot ``s`` in ``hosts[s % len(hosts)]``)."""
-    owners = len(hosts)
+    """The loop of `evaluate_htp_pool`: the agents of the B slots are in this process (`local`) or in
+    agent processes (`workers`, slot ``s`` in ``s % len(workers.procs)``).
+
+    The slots form `groups` device groups of consecutive slots, each with its own batch state and at
+    most one device call in flight. Each slot is in one phase: its agent is deciding (`_AGENT`), its
+    decision waits for the device (`_READY`), the device is stepping it (`_DEVICE`), or it has no episode
+    left (`_IDLE`). A group's call steps its ready slots (the others keep their state, `step_controls`);
+    when its outputs are back, each host gets its slots of the group as one job. So while a host steps one
+    group's agents the device steps another group, and with agent processes no slot waits for the
+    agents of other processes: a world's step is sent as soon as its group has no call in flight. A slot
+    whose episode ended records it and starts the pool's next episode in its next call (continuous
+    batching). Records depend only on the episode, the method, its checkpoints and the seed.
+    """
     n = pool.size
     colours = np.asarray(pool.target_color)
     g_ref = np.asarray(pool.g_ref)
     key = jax.random.PRNGKey(seed)
     t_start = time.perf_counter()
 
-    parts = [p for p in np.array_split(np.arange(b), min(groups, b)) if len(p)]
-    grps = [_Group(slots=p, episode=p.copy()) for p in parts]
+    n_hosts = 1 if workers is None else len(workers.procs)
+    owner = np.arange(b) % n_hosts
+
+    def host_of(s: int) -> _Agents | _ProcessAgents:
+        return local if workers is None else workers.procs[owner[s]]
+
+    episode = np.arange(b)  # pool episode of each slot, -1 when idle
+    phase = np.full(b, _DEVICE)
+    controls = np.zeros((len(CONTROL_ROWS), b), np.int32)
+    records: dict[int, dict[str, Any]] = {}
+    next_episode = b
+
+    grps = [_Group(slots=p) for p in np.array_split(np.arange(b), min(groups, b)) if len(p)]
     for g in grps:
         idx = jnp.asarray(g.slots, jnp.int32)
-        g.batch, g.out = init_batch(spec, pool, params, idx, idx + offset)
+        g.batch, out = init_batch(spec, pool, params, idx, idx + offset)
+        g.flight = (out, np.arange(len(g.slots)))
         for s in g.slots:
-            hosts[s % owners].reset(s, colours[s])
-    next_episode = b
-    records: dict[int, dict[str, Any]] = {}
+            host_of(s).reset(s, colours[s])
 
-    while any((g.episode >= 0).any() for g in grps):
-        for g in grps:
-            if not (g.episode >= 0).any():
+    def route(g: _Group, out: dict[str, Any], rows: np.ndarray) -> None:
+        """Record ended episodes, start the next ones, and send the other slots' observations."""
+        nonlocal next_episode
+        jobs: dict[int, list[int]] = {}
+        for j in rows:
+            s = int(g.slots[j])
+            e = int(episode[s])
+            if out["done"][j]:
+                rec: dict[str, Any] = {"episode_id": pool.episode_ids[e], "scene_id": pool.scene_ids[e]}
+                rec.update({k: float(out["metrics"][k][j]) for k in RECORD_KEYS})
+                rec["g_ref"] = float(g_ref[e])
+                records[e] = rec
+                if next_episode < n:
+                    episode[s] = next_episode
+                    host_of(s).reset(s, colours[next_episode])
+                    controls[:, s] = 0
+                    controls[3, s], controls[4, s], controls[5, s] = 1, next_episode, next_episode + offset
+                    phase[s] = _READY
+                    next_episode += 1
+                else:
+                    episode[s], phase[s] = -1, _IDLE
                 continue
+            phase[s] = _AGENT
+            jobs.setdefault(int(owner[s]), []).append(int(j))
+        for _, js in sorted(jobs.items()):
+            r = np.asarray(js, np.int64)
+            host_of(int(g.slots[r[0]])).submit(g.slots[r], {k: out[k][r] for k in _OBS_KEYS if k in out})
+
+    def decided(slots: np.ndarray, decisions: Decisions) -> None:
+        for s, (action, target, fresh) in zip(slots, decisions, strict=True):
+            if action == DELEGATE and spec.nav is None:
+                raise ConfigError("an agent delegated to object-nav but the method has no object-nav network")
+            controls[:, s] = 0
+            controls[0, s], controls[1, s], controls[2, s] = action, max(target, 0), fresh
+            phase[s] = _READY
+        stats.agent_steps += len(slots)
+
+    def fetch(g: _Group) -> None:
+        assert g.flight is not None
+        t0 = time.perf_counter()
+        out = jax.device_get(g.flight[0])
+        stats.wait_seconds += time.perf_counter() - t0
+        rows, g.flight = g.flight[1], None
+        route(g, out, rows)
+
+    calls = 0
+    while any(g.flight is not None for g in grps) or (phase != _IDLE).any():
+        if local is not None and local.queued:  # step one group's agents while the device works
             t0 = time.perf_counter()
-            out = jax.device_get(g.out)
-            stats.wait_seconds += time.perf_counter() - t0
-            t0 = time.perf_counter()
-            m = len(g.slots)
-            actions = np.full(m, TURN_LEFT, np.int32)
-            nav_target = np.zeros(m, np.int32)
-            nav_reset = np.zeros(m, bool)
-            reset = np.zeros(m, bool)
-            reset_ep = np.zeros(m, np.int32)
-            jobs: list[list[int]] = [[] for _ in hosts]  # rows of `out` each host steps
-            for j, s in enumerate(g.slots):
-                e = int(g.episode[j])
-                if e < 0:
-                    continue
-                if out["done"][j]:
-                    rec: dict[str, Any] = {"episode_id": pool.episode_ids[e], "scene_id": pool.scene_ids[e]}
-                    rec.update({k: float(out["metrics"][k][j]) for k in RECORD_KEYS})
-                    rec["g_ref"] = float(g_ref[e])
-                    records[e] = rec
-                    if next_episode < n:
-                        g.episode[j] = next_episode
-                        reset[j], reset_ep[j] = True, next_episode
-                        hosts[s % owners].reset(s, colours[next_episode])
-                        next_episode += 1
-                    else:
-                        g.episode[j] = -1
-                    continue
-                jobs[s % owners].append(j)
-            for w in (*range(1, owners), 0):  # the workers first: this process steps its share meanwhile
-                rows = np.asarray(jobs[w], np.int64)
-                obs = {k: out[k][rows] for k in _OBS_KEYS if k in out}
-                hosts[w].submit(g.slots[rows], obs)
-            for w in range(owners):
-                for j, (action, target, fresh) in zip(jobs[w], hosts[w].collect(), strict=True):
-                    if action == DELEGATE and spec.nav is None:
-                        raise ConfigError(
-                            "an agent delegated to object-nav but the method has no object-nav network"
-                        )
-                    actions[j], nav_target[j], nav_reset[j] = action, max(target, 0), fresh
-                    stats.agent_steps += 1
+            decided(*local.run_one())
             stats.host_seconds += time.perf_counter() - t0
-            if not (g.episode >= 0).any():
-                continue
+        if workers is not None:
+            while (got := workers.get(block=False)) is not None:
+                decided(got[0], got[1])
+                stats.worker_seconds += got[2]
+        for g in grps:  # send every group that can go
+            if g.flight is None and (phase[g.slots] == _READY).any():
+                act = phase[g.slots] == _READY
+                c = controls[:, g.slots].copy()
+                c[6] = act
+                t0 = time.perf_counter()
+                g.batch, out = step_controls(spec, pool, params, g.batch, jnp.asarray(c), key)
+                stats.dispatch_seconds += time.perf_counter() - t0
+                stats.device_calls += 1
+                g.flight, g.call = (out, np.flatnonzero(act)), calls
+                calls += 1
+                phase[g.slots[act]] = _DEVICE
+        for g in grps:  # take back what the device has done
+            if g.flight is not None and g.flight[0]["done"].is_ready():
+                fetch(g)
+        if (local is not None and local.queued) or any(
+            g.flight is None and (phase[g.slots] == _READY).any() for g in grps
+        ):
+            continue
+        flying = [g for g in grps if g.flight is not None]
+        if workers is not None and workers.outstanding:  # nothing to send: wait for a decision
             t0 = time.perf_counter()
-            g.batch, g.out = step_batch(
-                spec,
-                pool,
-                params,
-                g.batch,
-                jnp.asarray(actions),
-                jnp.asarray(nav_target),
-                jnp.asarray(nav_reset),
-                jnp.asarray(reset),
-                jnp.asarray(reset_ep),
-                jnp.asarray(reset_ep + offset),
-                key,
-            )
-            stats.dispatch_seconds += time.perf_counter() - t0
-            stats.device_calls += 1
+            got = workers.get(block=not flying)
+            stats.host_seconds += time.perf_counter() - t0
+            if got is not None:
+                decided(got[0], got[1])
+                stats.worker_seconds += got[2]
+                continue
+        if flying:  # nothing else to do: wait for the call sent first
+            fetch(min(flying, key=lambda g: g.call))
     stats.seconds += time.perf_counter() - t_start
     return [records[e] for e in range(n)]
 

@@ -37,6 +37,8 @@ Pixels matching an object's colour within `COLOUR_TOLERANCE`, nearer than the de
 
 Episodes end at different times: a world that is done stays frozen (the rules leave it unchanged) until
 the host starts a new episode in its slot (``reset`` with the episode's pool index and evaluation index).
+A call may step only some worlds (``active``, plus those reset): the others keep their state, so the host
+can send each world's action as soon as that world's agent has decided (`step_controls`).
 """
 
 from __future__ import annotations
@@ -268,10 +270,12 @@ def _step(
     reset_episode: jax.Array,
     reset_index: jax.Array,
     key: jax.Array,
+    active: jax.Array | None = None,
 ):
     env = spec.transport(pool)
     actions = jnp.asarray(actions, jnp.int32)
-    delegate = actions == DELEGATE
+    active = jnp.ones(actions.shape, bool) if active is None else jnp.asarray(active, bool) | reset
+    delegate = (actions == DELEGATE) & active
     carry = batch.nav_carry
     if spec.nav is not None:
 
@@ -281,6 +285,9 @@ def _step(
 
         actions, carry = jax.lax.cond(jnp.any(delegate), with_nav, lambda a, c: (a, c), actions, carry)
     stepped = jax.vmap(env.step)(batch.state, actions)
+    # A world left out of this call keeps its state (it waits for its agent's decision).
+    keep = lambda new, old: jnp.where(active.reshape(active.shape + (1,) * (new.ndim - 1)), new, old)  # noqa: E731
+    stepped = jax.tree.map(keep, stepped, batch.state)
 
     def restart(stepped: State) -> State:
         fresh = jax.vmap(env.reset_to)(reset_episode)
@@ -291,20 +298,36 @@ def _step(
     carry = jnp.where(reset[:, None], 0.0, carry)
     index = jnp.where(reset, reset_index, batch.index).astype(jnp.int32)
     rgb, depth, extra = _observe(spec, pool, params, state.pipeline_state)
-    executed = jnp.where(reset, -1, actions)
+    executed = jnp.where(reset | ~active, -1, actions)
     new = HTPBatch(state=state, rgb=rgb, depth=depth, nav_carry=carry, index=index)
     return new, _outputs(state, depth, extra, executed)
+
+
+#: Rows of the int32 (7, B) ``controls`` of `step_controls`, in order.
+CONTROL_ROWS = ("actions", "nav_target", "nav_reset", "reset", "reset_episode", "reset_index", "active")
+
+
+def _step_controls(spec, pool, params, batch, controls: jax.Array, key: jax.Array):
+    c = controls
+    flag = lambda row: c[row] != 0  # noqa: E731
+    return _step(spec, pool, params, batch, c[0], c[1], flag(2), flag(3), c[4], c[5], key, active=flag(6))
 
 
 #: ``(spec, pool, params, episodes int32 (B,), index int32 (B,)) -> (HTPBatch, outputs)``: start B worlds.
 init_batch = jax.jit(_init, static_argnames="spec")
 #: ``(spec, pool, params, batch, actions (B,), nav_target (B,), nav_reset (B,), reset (B,),
-#: reset_episode (B,), reset_index (B,), key) -> (HTPBatch, outputs)``: one step of B worlds.
+#: reset_episode (B,), reset_index (B,), key[, active (B,)]) -> (HTPBatch, outputs)``: one step of B worlds;
+#: with ``active``, only those worlds (and the ones reset) step, the others keep their state and report
+#: ``executed`` -1.
 step_batch = jax.jit(_step, static_argnames="spec")
+#: ``(spec, pool, params, batch, controls int32 (7, B), key) -> (HTPBatch, outputs)``: `step_batch` with its
+#: seven per-world inputs packed as the rows `CONTROL_ROWS` (one host-to-device copy per call).
+step_controls = jax.jit(_step_controls, static_argnames="spec")
 
 
 __all__ = [
     "COLOUR_TOLERANCE",
+    "CONTROL_ROWS",
     "HOST_KEYS",
     "PALETTE",
     "HTPBatch",
@@ -315,4 +338,5 @@ __all__ = [
     "oracle_frame",
     "render_frame",
     "step_batch",
+    "step_controls",
 ]
