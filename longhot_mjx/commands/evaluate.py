@@ -60,8 +60,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--processes",
         type=_non_negative,
         default=None,
-        help="htp-*: processes that hold the worlds' agents while this one drives the device (e.g. cores - 1; "
-        "default 0: the agents in this process); the records do not depend on it",
+        help="htp-*: processes that hold the worlds' agents while this one drives the device "
+        "(e.g. cores - 1; default 0: the agents in this process); the records do not depend on it",
     )
     parser.add_argument(
         "--groups",

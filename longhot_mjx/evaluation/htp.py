@@ -15,16 +15,16 @@ steers by them, and every agent uses them to keep the task's objects passable on
 (`agent.PassableObjectsMap`). The metrics document gets an ``"htp"`` block: where closeness and
 object-nav came from, the `HTPConfig`, the agent steps and their rate, B, groups and processes.
 
-The loop (`evaluate_htp_pool`): the B slots run episodes of the pool in order; a slot whose episode ended
-records it and starts the next episode in the same device call (continuous batching), a slot with no
-episode left stays frozen and is skipped. The slots form `groups` groups stepped in turn: while the device
-computes one group's step (JAX dispatches it asynchronously), the host runs the other group's agents, so
-device and host work overlap. Optionally (`processes`), worker processes step a share of the agents
-beside the main one; on this project's 2-core CPU that did not pay off (16 worlds, 2 groups, first 300
-steps of default test episodes: 324 agent-steps/s with the agents in one process, 299 with one worker
-beside it: the second core is busy with the device step), but it may where the device is a GPU and the
-host has many cores. Records are those of `evaluation.evaluate` (same keys, same metrics, in pool order)
-and depend only on the episode, the method, its checkpoints and the seed, not on B, groups or processes.
+The loop (`evaluate_htp_pool`, `_run`): the B slots run episodes of the pool in order; a slot whose episode
+ended records it and starts the next episode in its next device call (continuous batching), a slot with no
+episode left stays frozen and is skipped. The slots form `groups` device groups, each with its own batch
+state and at most one call in flight (JAX dispatches it asynchronously): while the device computes one
+group's step, the host runs another group's agents, so device and host work overlap. Optionally
+(`processes`), the agents live in worker processes and this process only drives the device; a group's call
+then steps the slots whose agent has decided and leaves the others as they are, so no world waits for the
+agents of other processes (with one call for all, the slowest of 16 processes set the pace of every step).
+Records are those of `evaluation.evaluate` (same keys, same metrics, in pool order) and depend only on the
+episode, the method, its checkpoints and the seed, not on B, groups or processes.
 """
 
 from __future__ import annotations
