@@ -348,6 +348,33 @@ def test_records_do_not_depend_on_batch_groups_or_processes(tiny):
     assert all(r["steps"] <= 60 for r in a)
 
 
+def test_agent_process_errors_and_deaths_are_raised():
+    """An agent that fails in its process raises in the parent with the worker's traceback; a process that
+    dies while the parent waits for it raises instead of hanging."""
+    from longhot_mjx.evaluation.htp import _Workers, htp_config_for
+
+    workers = _Workers([[0]], htp_config_for(EnvConfig(num_objects=2)), colour_nav=True)
+    try:
+        workers.procs[0].reset(0, COLOURS)
+        bad = {
+            "depth": np.full((1, 8, 8), np.nan, np.float32),  # the explored map rejects it
+            "odometry": np.zeros((1, 3), np.float32),
+            "hand": np.zeros((1, 3), np.float32),
+            "goal_state": np.zeros((1, 2), np.float32),
+            "closeness": np.zeros((1, 10), np.float32),
+            "collided": np.zeros(1, bool),
+            "detections": np.zeros((1, 10, 3), np.float32),
+        }
+        workers.procs[0].submit(np.array([0]), bad)
+        with pytest.raises(RuntimeError, match="(?s)agent process failed.*depth must be finite"):
+            workers.get(block=True)
+        workers.procs[0]._proc.kill()
+        with pytest.raises(RuntimeError, match="died"):
+            workers.get(block=True)
+    finally:
+        workers.close()
+
+
 def test_colour_nav_needs_detections():
     nav = ColourObjectNav()
     agent = HTPAgent(object_nav=nav)
