@@ -310,3 +310,23 @@ def test_update_speed(render, cell_size, capsys):
         assert ms < 4.0, report  # aim < 2 ms; the slack is for a shared CPU
     with capsys.disabled():
         print(f"\nExploredMap.update median, cell {cell_size} m: " + ", ".join(report))
+
+
+@pytest.mark.parametrize("diagonal", [False, True])
+def test_label_components_partitions_like_scipy(diagonal):
+    """Same components as scipy.ndimage.label (cross or 3 x 3 structure) on random masks, 0 off the mask."""
+    import scipy.ndimage as ndi
+
+    rng = np.random.default_rng(7)
+    structure = np.ones((3, 3), bool) if diagonal else None
+    counts = []
+    for density in (0.3, 0.5, 0.6, 0.8):
+        mask = rng.random((37, 53)) < density
+        ours = mapping.label_components(mask, diagonal=diagonal)
+        ref, n = ndi.label(mask, structure=structure)
+        assert ours.dtype == np.int32 and ((ours > 0) == mask).all()
+        pairs = set(zip(ref[mask].tolist(), ours[mask].tolist(), strict=True))
+        # A bijection between the two labellings: n components in each, each matched once.
+        assert len(pairs) == n == len({a for a, _ in pairs}) == len({b for _, b in pairs})
+        counts.append(n)
+    assert max(counts) > 10  # masks of many components were tried

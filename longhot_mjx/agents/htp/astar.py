@@ -42,9 +42,8 @@ import math
 import cv2
 import numpy as np
 import pyastar2d
-import scipy.ndimage as ndi
 
-from longhot_mjx.agents.htp.mapping import FREE, UNKNOWN, ExploredMap, MapWindow
+from longhot_mjx.agents.htp.mapping import FREE, UNKNOWN, ExploredMap, MapWindow, label_components
 from longhot_mjx.env.config import FORWARD, TURN_LEFT, TURN_RIGHT
 
 #: Statuses of a `NavStep`.
@@ -203,8 +202,7 @@ def plan_path(
     start_snapped = not (window.contains(start) and passable[start[0], start[1]])
     if start_snapped:
         start, _ = _nearest(np.argwhere(passable), window, start_xy)
-    structure = np.ones((3, 3), bool) if config.allow_diagonal else None
-    labels, _ = ndi.label(passable, structure=structure)
+    labels = label_components(passable, diagonal=config.allow_diagonal)
     goal = window.to_cell(goal_xy)
     snapped = not (window.contains(goal) and labels[goal[0], goal[1]] == labels[start[0], start[1]])
     end_xy = goal_xy

@@ -48,7 +48,7 @@ import numpy as np
 import scipy.ndimage as ndi
 
 from longhot_mjx.agents.htp.graph import TopologicalGraph, heading_to_direction
-from longhot_mjx.agents.htp.mapping import FREE, UNKNOWN, MapWindow
+from longhot_mjx.agents.htp.mapping import FREE, UNKNOWN, MapWindow, label_components
 from longhot_mjx.scenes.occupancy import UNREACHABLE, OccupancyGrid
 
 _EIGHT = np.ones((3, 3), bool)
@@ -119,7 +119,7 @@ def reachable_mask(window: MapWindow, agent_xy: np.ndarray | None = None) -> np.
     if agent_xy is None or not trav.any():
         return trav
     start = _start_cell(window, trav, np.asarray(agent_xy, np.float64))
-    labels, _ = ndi.label(trav)
+    labels = label_components(trav)
     return labels == labels[start[0], start[1]]
 
 
@@ -299,7 +299,7 @@ def geodesic_distances(
         x0, x1 = max(0, start[1] - r), min(x1, start[1] + r + 1)
     sub = trav[y0:y1, x0:x1]
     corner = np.asarray(window.corner, np.float64) + np.array([x0, y0]) * window.cell_size
-    labels = ndi.label(sub)[0].astype(np.int32)
+    labels = label_components(sub)
     comp = labels == labels[start[0] - y0, start[1] - x0]
     if comp.sum() < 2:
         field = np.full(sub.shape, np.inf, np.float32)

@@ -168,6 +168,14 @@ def inflate(occupied: np.ndarray, cell_size: float, radius: float) -> np.ndarray
     return out.astype(bool)
 
 
+def label_components(mask: np.ndarray, diagonal: bool = False) -> np.ndarray:
+    """int32 ``(h, w)``: a label per connected component of True cells (1, 2, ...; 0 on False cells), as
+    `scipy.ndimage.label` with the cross (or, with `diagonal`, the full 3 x 3) structure gives the same
+    components, numbered perhaps in another order: for tests of which cells share a component."""
+    _, labels = cv2.connectedComponents(np.asarray(mask, np.uint8), connectivity=8 if diagonal else 4)
+    return labels.astype(np.int32, copy=False)
+
+
 @dataclasses.dataclass(frozen=True)
 class MapWindow:
     """A rectangular crop of an explored map, with its navigability (what planners and frontiers read).
@@ -554,6 +562,7 @@ __all__ = [
     "MapConfig",
     "MapWindow",
     "inflate",
+    "label_components",
     "map_to_world",
     "world_to_map",
 ]
