@@ -67,7 +67,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--groups",
         type=_positive,
         default=None,
-        help="htp-*: cohorts of each process's worlds, so device and host work overlap (default 2)",
+        help="htp-*: device groups of worlds, so device and host work overlap (default 2)",
     )
     parser.add_argument(
         "--pool-episodes",

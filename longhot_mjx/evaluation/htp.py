@@ -207,6 +207,7 @@ _OBS_KEYS = ("depth", "odometry", "hand", "goal_state", "closeness", "collided",
 _POLL_SECONDS = 1.0
 
 Decisions = list[tuple[int, int, bool]]  # (action, nav_target, nav_reset) per slot of a job
+_ROW = {name: i for i, name in enumerate(CONTROL_ROWS)}  # row of each per-world input of `step_controls`
 
 
 def make_agent(htp_config: HTPConfig, colour_nav: bool) -> HTPAgent:
@@ -243,9 +244,6 @@ class _Agents:
     def run_one(self) -> tuple[np.ndarray, Decisions]:
         slots, obs = self._jobs.popleft()
         return slots, _step_agents(self.agents, slots, obs)
-
-    def close(self) -> None:
-        pass
 
 
 def _agent_process(inbox, outbox, worker: int, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool):
@@ -443,16 +441,11 @@ def evaluate_htp_pool(
             index_offset,
         )
     p = min(processes, b)
-    cv2_threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)  # beside the agent processes' cores (restored afterwards)
-    workers = None
+    workers = _Workers([range(w, b, p) for w in range(p)], htp_config, colour_nav)
     try:
-        workers = _Workers([range(w, b, p) for w in range(p)], htp_config, colour_nav)
         return _run(pool, setup.spec, setup.params, None, workers, b, groups, seed, stats, index_offset)
     finally:
-        if workers is not None:
-            workers.close()
-        cv2.setNumThreads(cv2_threads)
+        workers.close()
 
 
 # Phases of a slot in `_run`.
@@ -536,7 +529,9 @@ def _run(
                     episode[s] = next_episode
                     host_of(s).reset(s, colours[next_episode])
                     controls[:, s] = 0
-                    controls[3, s], controls[4, s], controls[5, s] = 1, next_episode, next_episode + offset
+                    controls[_ROW["reset"], s] = 1
+                    controls[_ROW["reset_episode"], s] = next_episode
+                    controls[_ROW["reset_index"], s] = next_episode + offset
                     phase[s] = _READY
                     next_episode += 1
                 else:
@@ -553,7 +548,9 @@ def _run(
             if action == DELEGATE and spec.nav is None:
                 raise ConfigError("an agent delegated to object-nav but the method has no object-nav network")
             controls[:, s] = 0
-            controls[0, s], controls[1, s], controls[2, s] = action, max(target, 0), fresh
+            controls[_ROW["actions"], s] = action
+            controls[_ROW["nav_target"], s] = max(target, 0)
+            controls[_ROW["nav_reset"], s] = fresh
             phase[s] = _READY
         stats.agent_steps += len(slots)
 
@@ -579,7 +576,7 @@ def _run(
             if g.flight is None and (phase[g.slots] == _READY).any():
                 act = phase[g.slots] == _READY
                 c = controls[:, g.slots].copy()
-                c[6] = act
+                c[_ROW["active"]] = act
                 t0 = time.perf_counter()
                 g.batch, out = step_controls(spec, pool, params, g.batch, jnp.asarray(c), key)
                 stats.dispatch_seconds += time.perf_counter() - t0

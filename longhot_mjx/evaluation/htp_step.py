@@ -258,6 +258,13 @@ def _nav_actions(spec: StepSpec, params, batch: HTPBatch, target, fresh, key) ->
     return jax.vmap(jax.random.categorical)(keys, logits).astype(jnp.int32), carry
 
 
+def _where_worlds(mask: jax.Array, new: Any, old: Any) -> Any:
+    """Per world (leading axis), `new`'s leaves where bool (B,) `mask`, else `old`'s."""
+    return jax.tree.map(
+        lambda a, b: jnp.where(mask.reshape(mask.shape + (1,) * (a.ndim - 1)), a, b), new, old
+    )
+
+
 def _step(
     spec: StepSpec,
     pool: EpisodePool,
@@ -284,15 +291,11 @@ def _step(
             return jnp.where(delegate, nav, actions), jnp.where(delegate[:, None], new_carry, carry)
 
         actions, carry = jax.lax.cond(jnp.any(delegate), with_nav, lambda a, c: (a, c), actions, carry)
-    stepped = jax.vmap(env.step)(batch.state, actions)
     # A world left out of this call keeps its state (it waits for its agent's decision).
-    keep = lambda new, old: jnp.where(active.reshape(active.shape + (1,) * (new.ndim - 1)), new, old)  # noqa: E731
-    stepped = jax.tree.map(keep, stepped, batch.state)
+    stepped = _where_worlds(active, jax.vmap(env.step)(batch.state, actions), batch.state)
 
     def restart(stepped: State) -> State:
-        fresh = jax.vmap(env.reset_to)(reset_episode)
-        pick = lambda f, s: jnp.where(reset.reshape(reset.shape + (1,) * (s.ndim - 1)), f, s)  # noqa: E731
-        return jax.tree.map(pick, fresh, stepped)
+        return _where_worlds(reset, jax.vmap(env.reset_to)(reset_episode), stepped)
 
     state = jax.lax.cond(jnp.any(reset), restart, lambda s: s, stepped)
     carry = jnp.where(reset[:, None], 0.0, carry)
@@ -307,10 +310,15 @@ def _step(
 CONTROL_ROWS = ("actions", "nav_target", "nav_reset", "reset", "reset_episode", "reset_index", "active")
 
 
+_FLAG_ROWS = ("nav_reset", "reset", "active")
+
+
 def _step_controls(spec, pool, params, batch, controls: jax.Array, key: jax.Array):
-    c = controls
-    flag = lambda row: c[row] != 0  # noqa: E731
-    return _step(spec, pool, params, batch, c[0], c[1], flag(2), flag(3), c[4], c[5], key, active=flag(6))
+    c = {
+        name: (row != 0 if name in _FLAG_ROWS else row)
+        for name, row in zip(CONTROL_ROWS, controls, strict=True)
+    }
+    return _step(spec, pool, params, batch, key=key, **c)
 
 
 #: ``(spec, pool, params, episodes int32 (B,), index int32 (B,)) -> (HTPBatch, outputs)``: start B worlds.
