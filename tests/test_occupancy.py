@@ -266,9 +266,10 @@ def test_max_distance_cuts_off():
     cut = grid.geodesic_field(src, max_distance=3.0)
     assert np.all(cut[np.isfinite(cut)] <= 3.0)
     assert np.all(np.isinf(cut[full > 3.0]))
-    near = full <= 2.5
+    # The march stops at the band (skfmm's narrow band), and the values inside it are the same bits.
+    near = full <= 3.0
     assert near.sum() > 100
-    np.testing.assert_allclose(cut[near], full[near], atol=1e-3)
+    np.testing.assert_array_equal(cut[near], full[near])
 
 
 def test_box_distances():

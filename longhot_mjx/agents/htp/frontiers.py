@@ -281,8 +281,8 @@ def geodesic_distances(
     Fast marching on the traversable cells (`scenes.occupancy.OccupancyGrid.geodesic_field`) from the
     source's cell, or from the nearest traversable cell when the source's is not traversable (the
     distance then starts there). With `max_distance`, only a square of that half-size around the source
-    is marched: distances up to `max_distance` are the same (a path that short never leaves the square),
-    larger ones read inf.
+    is marched, and only out to that distance: distances up to `max_distance` are the same (a path that
+    short never leaves the square), larger ones read inf.
     """
     trav = window.traversable
     out = np.full(window.shape, np.inf, np.float32)
@@ -313,7 +313,8 @@ def geodesic_distances(
             labels=labels,
         )
         try:
-            field = grid.geodesic_field(xy)
+            # Marched only out to max_distance (a narrow band): the values within it are the same.
+            field = grid.geodesic_field(xy, max_distance)
             field[field == UNREACHABLE] = np.inf
         except ValueError:  # a component too small for the marching front: straight lines are exact there
             cells = np.argwhere(comp)
