@@ -375,6 +375,19 @@ def test_agent_process_errors_and_deaths_are_raised():
         workers.close()
 
 
+def test_agent_processes_start_with_single_threaded_pools(monkeypatch):
+    """Processes spawned for the agents see one OpenMP/BLAS thread; the parent's settings come back after."""
+    import os
+
+    from longhot_mjx.evaluation.htp import _CHILD_THREADS, _single_threaded_children
+
+    monkeypatch.setenv("OMP_NUM_THREADS", "7")
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    with _single_threaded_children():
+        assert all(os.environ[k] == "1" for k in _CHILD_THREADS)
+    assert os.environ["OMP_NUM_THREADS"] == "7" and "OPENBLAS_NUM_THREADS" not in os.environ
+
+
 def test_colour_nav_needs_detections():
     nav = ColourObjectNav()
     agent = HTPAgent(object_nav=nav)

@@ -29,7 +29,9 @@ episode, the method, its checkpoints and the seed, not on B, groups or processes
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import os
 import queue
 import time
 from collections import deque
@@ -312,6 +314,25 @@ class _ProcessAgents:
         self._inbox.cancel_join_thread()
 
 
+# Thread pools sized to the machine in every agent process would contend for the cores those processes fill.
+_CHILD_THREADS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _single_threaded_children():
+    """Processes started inside see one thread for OpenMP and BLAS (read at their import of numpy)."""
+    saved = {k: os.environ.get(k) for k in _CHILD_THREADS}
+    os.environ.update(dict.fromkeys(_CHILD_THREADS, "1"))
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 class _Workers:
     """The agent processes and their shared queue of decisions."""
 
@@ -322,8 +343,9 @@ class _Workers:
         self._outbox = ctx.Queue()
         self.procs: list[_ProcessAgents] = []
         try:
-            for w, slots in enumerate(slot_sets):
-                self.procs.append(_ProcessAgents(ctx, self._outbox, w, slots, htp_config, colour_nav))
+            with _single_threaded_children():
+                for w, slots in enumerate(slot_sets):
+                    self.procs.append(_ProcessAgents(ctx, self._outbox, w, slots, htp_config, colour_nav))
             for _ in self.procs:
                 status, _, _, _ = self._get(timeout=None)
                 if status != "ready":
