@@ -23,6 +23,7 @@ from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.pool import build_pool
 from longhot_mjx.env.transport import TransportEnv
 from longhot_mjx.env.wrappers import make_batched_env
+from longhot_mjx.files import append_json_line
 from longhot_mjx.scenes.episodes import sample_episodes
 
 
@@ -108,9 +109,7 @@ def main() -> None:
             row.update(head)
             rows.append(row)
             print(json.dumps(row), flush=True)
-            if args.out:
-                with open(args.out, "a") as f:
-                    f.write(json.dumps(row) + "\n")
+            append_json_line(args.out, row)
 
 
 if __name__ == "__main__":

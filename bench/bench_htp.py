@@ -26,6 +26,7 @@ from longhot_mjx.env.config import load_env_config
 from longhot_mjx.env.pool import build_pool
 from longhot_mjx.evaluation.htp import HTP_METHODS, RunStats, evaluate_htp_pool, make_setup
 from longhot_mjx.evaluation.htp_step import CONTROL_ROWS, init_batch, step_controls
+from longhot_mjx.files import append_json_line
 from longhot_mjx.scenes.episodes import sample_episodes
 
 
@@ -103,9 +104,7 @@ def main() -> None:
                 row = measure(args.method, pool, config, b, g, p, args.checkpoint, args.closeness)
                 row.update(head)
                 print(json.dumps(row), flush=True)
-                if args.out:
-                    with open(args.out, "a") as f:
-                        f.write(json.dumps(row) + "\n")
+                append_json_line(args.out, row)
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ from longhot_mjx.agents.htp.agent import HTPAgent
 from longhot_mjx.env.config import load_env_config
 from longhot_mjx.env.pool import build_pool
 from longhot_mjx.evaluation.htp import HTP_METHODS, evaluate_htp_pool
+from longhot_mjx.files import append_json_line
 from longhot_mjx.scenes.episodes import sample_episodes
 
 
@@ -84,9 +85,7 @@ def main() -> None:
         "commit": provenance.commit(),
     }
     print(json.dumps(row), flush=True)
-    if args.out:
-        with open(args.out, "a") as f:
-            f.write(json.dumps(row) + "\n")
+    append_json_line(args.out, row)
 
 
 if __name__ == "__main__":

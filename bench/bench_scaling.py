@@ -16,13 +16,13 @@ forced CPU devices say nothing about GPUs).
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 
 import jax
 from bench_train import time_updates
 
 from longhot_mjx import provenance
+from longhot_mjx.files import append_json_line
 from longhot_mjx.training.ppo import build_env, load_train_config, make_train
 
 # Metrics that follow the learning (compared across device counts); timings and counters are left out.
@@ -87,9 +87,7 @@ def main() -> None:
             f"{first_s:.1f} s) on {row['device']}",
             flush=True,
         )
-        if args.out:
-            with open(args.out, "a") as f:
-                f.write(json.dumps(row) + "\n")
+        append_json_line(args.out, row)
 
 
 if __name__ == "__main__":

@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import statistics
 import time
 
 import jax
 
 from longhot_mjx import provenance
+from longhot_mjx.files import append_json_line
 from longhot_mjx.training.ppo import build_env, load_train_config, make_train
 
 
@@ -48,7 +48,7 @@ def main() -> None:
         cfg = dataclasses.replace(base, num_envs=worlds, num_minibatches=minibatches)
         trainer = make_train(cfg, env)
         if args.memory:
-            report(args.out, memory_row(cfg, trainer))
+            append_json_line(args.out, memory_row(cfg, trainer))
             continue
         compile_s, times, _ = time_updates(trainer, jax.random.PRNGKey(0), args.updates)
         row = {
@@ -73,7 +73,7 @@ def main() -> None:
             f"first {compile_s:.1f} s) on {row['device']}",
             flush=True,
         )
-        report(args.out, row)
+        append_json_line(args.out, row)
         del trainer
 
 
@@ -113,13 +113,6 @@ def memory_row(cfg, trainer) -> dict:
         flush=True,
     )
     return row
-
-
-def report(out: str | None, row: dict) -> None:
-    """Append `row` to the JSON-lines file `out` (if given)."""
-    if out:
-        with open(out, "a") as f:
-            f.write(json.dumps(row) + "\n")
 
 
 if __name__ == "__main__":

@@ -36,6 +36,19 @@ def write_json(path: str | os.PathLike, doc: Any) -> Path:
     return write_text(path, json.dumps(doc, indent=1) + "\n")
 
 
+def append_json_line(path: str | os.PathLike | None, row: Any) -> None:
+    """Append `row` as one JSON line to `path` (created if missing; nothing if `path` is None).
+
+    The line goes out in one write to a file opened for appending, so a line is never interleaved with
+    another writer's, and an interrupted run leaves the lines before it whole.
+    """
+    if path is None:
+        return
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as f:
+        f.write(json.dumps(row) + "\n")
+
+
 @contextlib.contextmanager
 def staged_folder(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary sibling folder to fill; on success it replaces the folder `path` (if any)."""

@@ -376,15 +376,28 @@ def test_agent_process_errors_and_deaths_are_raised():
 
 
 def test_agent_processes_start_with_single_threaded_pools(monkeypatch):
-    """Processes spawned for the agents see one OpenMP/BLAS thread; the parent's settings come back after."""
+    """`_Workers` starts its agent processes seeing one OpenMP/BLAS thread; the parent's settings return."""
     import os
 
-    from longhot_mjx.evaluation.htp import _CHILD_THREADS, _single_threaded_children
+    from longhot_mjx.evaluation import htp
 
+    seen = []
+
+    class Recorder:  # stands in for an agent process: notes the environment it would inherit
+        def __init__(self, ctx, outbox, worker, *args):
+            seen.append({k: os.environ.get(k) for k in htp._CHILD_THREADS})
+            outbox.put(("ready", worker, None, 0.0))
+            self.alive, self.outstanding = True, 0
+
+        def close(self):
+            pass
+
+    monkeypatch.setattr(htp, "_ProcessAgents", Recorder)
     monkeypatch.setenv("OMP_NUM_THREADS", "7")
     monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
-    with _single_threaded_children():
-        assert all(os.environ[k] == "1" for k in _CHILD_THREADS)
+    workers = htp._Workers([[0], [1]], htp.htp_config_for(EnvConfig(num_objects=2)), colour_nav=True)
+    workers.close()
+    assert seen == [dict.fromkeys(htp._CHILD_THREADS, "1")] * 2
     assert os.environ["OMP_NUM_THREADS"] == "7" and "OPENBLAS_NUM_THREADS" not in os.environ
 
 
