@@ -20,7 +20,7 @@ HELP = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from longhot_mjx.evaluation.evaluate import POOL_EPISODES
-    from longhot_mjx.evaluation.htp import HTP_METHODS
+    from longhot_mjx.evaluation.htp_methods import HTP_METHODS
     from longhot_mjx.evaluation.methods import METHODS
 
     parser.add_argument(
@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
     from longhot_mjx.env.config import load_env_config
     from longhot_mjx.errors import ConfigError
     from longhot_mjx.evaluation.evaluate import evaluate_episodes, format_table, write_json
-    from longhot_mjx.evaluation.htp import HTP_METHODS
+    from longhot_mjx.evaluation.htp_methods import HTP_METHODS
     from longhot_mjx.evaluation.htp_video import evaluate_htp_with_videos
     from longhot_mjx.scenes.dataset import load_dataset
     from longhot_mjx.scenes.episodes import sample_episodes
