@@ -39,8 +39,8 @@ def write_json(path: str | os.PathLike, doc: Any) -> Path:
 def append_json_line(path: str | os.PathLike | None, row: Any) -> None:
     """Append `row` as one JSON line to `path` (created if missing; nothing if `path` is None).
 
-    The line goes out in one write to a file opened for appending, so a line is never interleaved with
-    another writer's, and an interrupted run leaves the lines before it whole.
+    Each row is written and the file closed before the next, so a run stopped part-way leaves every
+    earlier line whole.
     """
     if path is None:
         return

@@ -5,6 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 from longhot_mjx.cli import build_parser
 from longhot_mjx.evaluation import htp, htp_methods
 
@@ -21,21 +23,12 @@ def test_parser_builds_and_train_parses_with_opencv_unimportable():
     assert done.returncode == 0, done.stderr[-2000:]
 
 
-def test_evaluate_offers_every_htp_method_from_the_one_table():
-    assert htp.HTP_METHODS is htp_methods.HTP_METHODS
-    args = build_parser().parse_args(
-        [
-            "evaluate",
-            "--method",
-            "htp-nearest-frontier",
-            "--split",
-            "test",
-            "--level",
-            "default",
-            "--episodes",
-            "1",
-            "--out",
-            "x",
-        ]
-    )
-    assert args.method == "htp-nearest-frontier"
+def test_evaluate_accepts_every_htp_method_and_refuses_others(capsys):
+    assert htp.HTP_METHODS is htp_methods.HTP_METHODS  # one table, not a copy that could drift
+    base = ["evaluate", "--split", "test", "--level", "default", "--episodes", "1", "--out", "x"]
+    parser = build_parser()
+    for name in htp_methods.HTP_METHODS:
+        assert parser.parse_args([*base, "--method", name]).method == name
+    with pytest.raises(SystemExit):
+        parser.parse_args([*base, "--method", "htp-no-such-variant"])
+    assert "invalid choice" in capsys.readouterr().err
