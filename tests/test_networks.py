@@ -197,3 +197,46 @@ def test_network_gradient_has_no_scatter(kind):
 
     hlo = jax.jit(jax.grad(loss)).lower(params).as_text()
     assert "scatter" not in hlo
+
+
+def test_bfloat16_encoders_follow_float32_with_float32_parameters():
+    """compute_dtype=bfloat16 changes the encoders' arithmetic only: same parameter tree (float32), the
+    encoders' convolutions in bfloat16, outputs and gradients float32 and close to the float32 network's."""
+    import dataclasses
+
+    env = EnvConfig(num_objects=3, resolution=40, map_size=24)
+    half = dataclasses.replace(SMALL, compute_dtype="bfloat16")
+    params = random_params("oraclemap_occ_obj", SMALL, env, seed=3)
+    assert jax.tree.map(np.shape, random_params("oraclemap_occ_obj", half, env, seed=3)) == jax.tree.map(
+        np.shape, params
+    )
+    obs = random_obs("oraclemap_occ_obj", env, 3, 2, seed=1)
+    resets = jnp.zeros((3, 2), bool)
+
+    def run(cfg):
+        net = make_network("oraclemap_occ_obj", cfg)
+
+        def loss(p):
+            _, logits, value = net.apply(p, initial_carry(2, cfg), obs, resets)
+            return jnp.sum(jax.nn.log_softmax(logits)[..., 0]) + jnp.sum(value), (logits, value)
+
+        (_, (logits, value)), grad = jax.jit(jax.value_and_grad(loss, has_aux=True))(params)
+        hlo = jax.jit(loss).lower(params).as_text()
+        return logits, value, grad, hlo
+
+    l32, v32, g32, hlo32 = run(SMALL)
+    l16, v16, g16, hlo16 = run(half)
+    assert "bf16" in hlo16 and "bf16" not in hlo32
+    assert l16.dtype == v16.dtype == jnp.float32
+    assert all(g.dtype == jnp.float32 for g in jax.tree.leaves(g16))
+    scale = float(jnp.max(jnp.abs(l32))) + float(jnp.max(jnp.abs(v32)))
+    assert scale > 0
+    assert float(jnp.max(jnp.abs(l16 - l32))) < 0.05 * scale
+    assert float(jnp.max(jnp.abs(v16 - v32))) < 0.05 * scale
+    assert not np.allclose(l16, l32, rtol=0, atol=0)  # the bfloat16 path really ran
+    # Each parameter's gradient points the same way (bfloat16 keeps ~3 significant digits).
+    for a, b in zip(jax.tree.leaves(g16), jax.tree.leaves(g32), strict=True):
+        cosine = float(jnp.vdot(a, b)) / (float(jnp.linalg.norm(a) * jnp.linalg.norm(b)) + 1e-12)
+        assert cosine > 0.98, cosine
+    with pytest.raises(ValueError, match="compute_dtype"):
+        NetworkConfig(compute_dtype="float16")

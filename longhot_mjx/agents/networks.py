@@ -63,6 +63,10 @@ class NetworkConfig:
     cnn_padding: Literal["VALID", "SAME"] = "VALID"
     #: Depth is divided by this before entering the CNN (the env's clip, metres).
     max_depth: float = 5.0
+    #: Arithmetic of the RGB-D and map encoders: "bfloat16" runs their convolutions and Dense layers in
+    #: bfloat16 (parameters, GRU, heads and losses stay float32), for GPUs with bfloat16 tensor cores; on a
+    #: CPU, XLA's bfloat16 convolutions are far slower than float32 ones.
+    compute_dtype: Literal["float32", "bfloat16"] = "float32"
 
     def __post_init__(self) -> None:
         for name in ("hidden_size", "visual_features", "state_features", "action_embedding", "map_embedding"):
@@ -72,23 +76,30 @@ class NetworkConfig:
             raise ValueError(f"cnn_padding must be VALID or SAME, got {self.cnn_padding!r}")
         if self.max_depth <= 0:
             raise ValueError(f"max_depth must be positive, got {self.max_depth}")
+        if self.compute_dtype not in ("float32", "bfloat16"):
+            raise ValueError(f"compute_dtype must be float32 or bfloat16, got {self.compute_dtype!r}")
 
 
-def _dense(features: int, scale: float = np.sqrt(2)) -> nn.Dense:
-    return nn.Dense(features, kernel_init=nn.initializers.orthogonal(scale), bias_init=nn.initializers.zeros)
+def _dense(features: int, scale: float = np.sqrt(2), dtype: str = "float32") -> nn.Dense:
+    return nn.Dense(
+        features, kernel_init=nn.initializers.orthogonal(scale), bias_init=nn.initializers.zeros, dtype=dtype
+    )
 
 
 class ConvEncoder(nn.Module):
-    """A ReLU CNN then a Dense layer: (N, H, W, C) float32 -> (N, features)."""
+    """A ReLU CNN then a Dense layer: (N, H, W, C) float -> float32 (N, features); the layers compute in
+    `dtype` (their parameters are float32)."""
 
     kernels: tuple[int, ...]
     strides: tuple[int, ...]
     channels: tuple[int, ...]
     features: int
     padding: str = "VALID"
+    dtype: str = "float32"
 
     @nn.compact
     def __call__(self, x: jnp.ndarray) -> jnp.ndarray:
+        x = x.astype(self.dtype)
         for k, s, c in zip(self.kernels, self.strides, self.channels, strict=True):
             if self.padding == "VALID" and min(x.shape[1:3]) < k:
                 raise ConfigError(
@@ -96,11 +107,16 @@ class ConvEncoder(nn.Module):
                     "use a larger resolution or network.cnn_padding=SAME"
                 )
             x = nn.Conv(
-                c, (k, k), (s, s), padding=self.padding, kernel_init=nn.initializers.orthogonal(2**0.5)
+                c,
+                (k, k),
+                (s, s),
+                padding=self.padding,
+                kernel_init=nn.initializers.orthogonal(2**0.5),
+                dtype=self.dtype,
             )(x)
             x = nn.relu(x)
         x = x.reshape(x.shape[0], -1)
-        return nn.relu(_dense(self.features)(x))
+        return nn.relu(_dense(self.features, dtype=self.dtype)(x)).astype(jnp.float32)
 
 
 @jax.custom_vjp
@@ -165,9 +181,9 @@ class ActorCritic(nn.Module):
         flat = {k: v.reshape((t * b, *v.shape[2:])) for k, v in obs.items()}
         rgb = flat["rgb"].astype(jnp.float32) / 255.0
         depth = flat["depth"].astype(jnp.float32) / cfg.max_depth
-        visual = ConvEncoder((8, 4, 3), (4, 2, 1), (32, 64, 32), cfg.visual_features, cfg.cnn_padding)(
-            jnp.concatenate([rgb, depth], axis=-1)
-        )
+        visual = ConvEncoder(
+            (8, 4, 3), (4, 2, 1), (32, 64, 32), cfg.visual_features, cfg.cnn_padding, cfg.compute_dtype
+        )(jnp.concatenate([rgb, depth], axis=-1))
         num_actions = NUM_ACTIONS_OF_KIND[self.kind]
         prev = Embedding(num_actions + 1, cfg.action_embedding, name="Embed_0")(
             flat["prev_action"].astype(jnp.int32) + 1
@@ -189,9 +205,9 @@ class ActorCritic(nn.Module):
                 for c in range(channels)
             ]
             feats.append(
-                ConvEncoder((4, 3, 2), (3, 1, 1), (32, 64, 32), cfg.map_features, cfg.cnn_padding)(
-                    jnp.concatenate(emb, axis=-1)
-                )
+                ConvEncoder(
+                    (4, 3, 2), (3, 1, 1), (32, 64, 32), cfg.map_features, cfg.cnn_padding, cfg.compute_dtype
+                )(jnp.concatenate(emb, axis=-1))
             )
         x = jnp.concatenate(feats, axis=-1).reshape(t, b, -1)
         carry, y = ScannedGRU()(carry, (x, resets))
