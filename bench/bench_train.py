@@ -59,6 +59,7 @@ def main() -> None:
             "num_minibatches": cfg.num_minibatches,
             "update_epochs": cfg.update_epochs,
             "resolution": trainer.env.unwrapped.config.resolution,
+            "compute_dtype": cfg.network.compute_dtype,
             "env_steps_per_update": worlds * cfg.num_steps,
             "median_update_s": statistics.median(times),
             "env_steps_per_s": worlds * cfg.num_steps / statistics.median(times),
@@ -68,7 +69,8 @@ def main() -> None:
             "commit": provenance.commit(),
         }
         print(
-            f"{cfg.agent} {worlds} worlds x {cfg.num_steps} steps, {cfg.num_minibatches} minibatches: "
+            f"{cfg.agent} {worlds} worlds x {cfg.num_steps} steps, {cfg.num_minibatches} minibatches, "
+            f"{cfg.network.compute_dtype} encoders: "
             f"{row['env_steps_per_s'] / 1e3:.1f}K env steps/s (update {row['median_update_s']:.2f} s, "
             f"first {compile_s:.1f} s) on {row['device']}",
             flush=True,
