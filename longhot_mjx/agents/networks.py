@@ -64,8 +64,7 @@ class NetworkConfig:
     #: Depth is divided by this before entering the CNN (the env's clip, metres).
     max_depth: float = 5.0
     #: Arithmetic of the RGB-D and map encoders: "bfloat16" runs their convolutions and Dense layers in
-    #: bfloat16 (parameters, GRU, heads and losses stay float32), for GPUs with bfloat16 tensor cores; on a
-    #: CPU, XLA's bfloat16 convolutions are far slower than float32 ones.
+    #: bfloat16 (parameters, GRU, heads and losses stay float32), for GPUs with bfloat16 tensor cores.
     compute_dtype: Literal["float32", "bfloat16"] = "float32"
 
     def __post_init__(self) -> None:
