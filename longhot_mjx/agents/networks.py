@@ -32,6 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from longhot_mjx.agents.conv import conv_layer
 from longhot_mjx.env.config import NUM_ACTIONS, EnvConfig
 from longhot_mjx.env.objectnav import NUM_NAV_ACTIONS, NUM_TARGET_SLOTS, ObjectNavConfig
 from longhot_mjx.env.observations import MAP_OBJECT_CLASSES
@@ -87,7 +88,8 @@ def _dense(features: int, scale: float = np.sqrt(2), dtype: str = "float32") -> 
 
 class ConvEncoder(nn.Module):
     """A ReLU CNN then a Dense layer: (N, H, W, C) float -> float32 (N, features); the layers compute in
-    `dtype` (their parameters are float32)."""
+    `dtype` (their parameters are float32). On the CPU the convolutions are `agents.conv.Conv` (the same
+    parameters and values as `nn.Conv`, a weight gradient XLA:CPU runs fast)."""
 
     kernels: tuple[int, ...]
     strides: tuple[int, ...]
@@ -105,7 +107,7 @@ class ConvEncoder(nn.Module):
                     f"input of {x.shape[1]}x{x.shape[2]} cells is too small for a {k}x{k} VALID convolution; "
                     "use a larger resolution or network.cnn_padding=SAME"
                 )
-            x = nn.Conv(
+            x = conv_layer()(
                 c,
                 (k, k),
                 (s, s),
