@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from longhot_mjx.agents.conv import conv_layer
+from longhot_mjx.agents.conv import conv_for_backend
 from longhot_mjx.env.config import NUM_ACTIONS, EnvConfig
 from longhot_mjx.env.objectnav import NUM_NAV_ACTIONS, NUM_TARGET_SLOTS, ObjectNavConfig
 from longhot_mjx.env.observations import MAP_OBJECT_CLASSES
@@ -88,8 +88,8 @@ def _dense(features: int, scale: float = np.sqrt(2), dtype: str = "float32") -> 
 
 class ConvEncoder(nn.Module):
     """A ReLU CNN then a Dense layer: (N, H, W, C) float -> float32 (N, features); the layers compute in
-    `dtype` (their parameters are float32). On the CPU the convolutions are `agents.conv.Conv` (the same
-    parameters and values as `nn.Conv`, a weight gradient XLA:CPU runs fast)."""
+    `dtype` (their parameters are float32). On the CPU the convolutions take `agents.conv`'s
+    `conv_general_dilated` (the same values, a kernel gradient that XLA:CPU runs fast)."""
 
     kernels: tuple[int, ...]
     strides: tuple[int, ...]
@@ -107,13 +107,14 @@ class ConvEncoder(nn.Module):
                     f"input of {x.shape[1]}x{x.shape[2]} cells is too small for a {k}x{k} VALID convolution; "
                     "use a larger resolution or network.cnn_padding=SAME"
                 )
-            x = conv_layer()(
+            x = nn.Conv(
                 c,
                 (k, k),
                 (s, s),
                 padding=self.padding,
                 kernel_init=nn.initializers.orthogonal(2**0.5),
                 dtype=self.dtype,
+                conv_general_dilated=conv_for_backend(),
             )(x)
             x = nn.relu(x)
         x = x.reshape(x.shape[0], -1)
