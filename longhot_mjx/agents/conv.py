@@ -89,11 +89,11 @@ def _conv2d_fwd(x, w, strides, pads, precision):
 
 def _conv2d_bwd(strides, pads, precision, res, g):
     x, w = res
-    _, input_vjp = jax.vjp(
+    # The convolution is linear in x: its transpose is XLA's input gradient, without recomputing the output.
+    (dx,) = jax.linear_transpose(
         lambda x: lax.conv_general_dilated(x, w, strides, pads, dimension_numbers=_DIMS, precision=precision),
-        x,
-    )
-    (dx,) = input_vjp(g)
+        jax.ShapeDtypeStruct(x.shape, x.dtype),
+    )(g)
     kh, kw = w.shape[:2]
     # dW[i, j, c, o] = sum over n, h, w of xp[n, sh*h + i, sw*w + j, c] * g[n, h, w, o] (xp: x padded): a
     # convolution of xp as (C_in, H, W, N) with g as an (h, w, N, C_out) kernel dilated by the strides.
