@@ -240,3 +240,76 @@ def test_bfloat16_encoders_follow_float32_with_float32_parameters():
         assert cosine > 0.98, cosine
     with pytest.raises(ValueError, match="compute_dtype"):
         NetworkConfig(compute_dtype="float16")
+
+
+@pytest.mark.parametrize("padding", ["VALID", "SAME"])
+def test_folded_map_convolution_equals_embedding_then_convolution(padding):
+    """The map encoder's first layer (`FoldedConv`: one-hot classes, tables folded into the kernel) is the
+    same function of the same parameters as `nn.Conv` on the concatenated embeddings: same parameter tree and
+    initial values, outputs and every gradient equal up to float rounding."""
+    import flax.linen as nn
+
+    from longhot_mjx.agents.networks import MAP_CLASSES, ConvEncoder, Embedding
+
+    class Reference(nn.Module):  # the map branch before the fold: embed each channel, concatenate, CNN
+        @nn.compact
+        def __call__(self, m):
+            emb = [Embedding(n, 5, name=f"map_embed_{c}")(m[..., c]) for c, n in enumerate(MAP_CLASSES)]
+            return ConvEncoder((4, 3), (3, 1), (6, 7), 9, padding)(jnp.concatenate(emb, axis=-1))
+
+    class Folded(nn.Module):
+        @nn.compact
+        def __call__(self, m):
+            tables = [Embedding(n, 5, name=f"map_embed_{c}").table() for c, n in enumerate(MAP_CLASSES)]
+            return ConvEncoder((4, 3), (3, 1), (6, 7), 9, padding)(m, tables)
+
+    rng = np.random.default_rng(0)
+    m = jnp.asarray(np.stack([rng.integers(0, n, (3, 17, 17)) for n in MAP_CLASSES], -1), jnp.uint8)
+    ref, ours = Reference(), Folded()
+    params = ref.init(jax.random.PRNGKey(0), m)
+    mine = ours.init(jax.random.PRNGKey(0), m)
+    assert jax.tree.map(np.shape, mine) == jax.tree.map(np.shape, params)
+    for a, b in zip(jax.tree.leaves(mine), jax.tree.leaves(params), strict=True):
+        np.testing.assert_array_equal(a, b)
+    # Non-zero biases and embeddings of every scale, so that a wrong fold or padding cannot hide.
+    params = jax.tree.map(lambda p: p + 0.3 * jax.random.normal(jax.random.PRNGKey(p.size), p.shape), params)
+    y_ref, y_ours = ref.apply(params, m), ours.apply(params, m)
+    assert float(jnp.std(y_ref)) > 0.1
+    np.testing.assert_allclose(y_ours, y_ref, rtol=1e-4, atol=1e-5)
+    w = jax.random.normal(jax.random.PRNGKey(5), y_ref.shape)
+    g_ref = jax.grad(lambda p: jnp.sum(jnp.tanh(ref.apply(p, m)) * w))(params)
+    g_ours = jax.grad(lambda p: jnp.sum(jnp.tanh(ours.apply(p, m)) * w))(params)
+    for (path, a), b in zip(jax.tree_util.tree_leaves_with_path(g_ours), jax.tree.leaves(g_ref), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5, err_msg=jax.tree_util.keystr(path))
+    with pytest.raises(ConfigError, match="channel"):
+        ours.apply(params, m[..., :1])
+
+
+def test_shipped_oraclemap_checkpoint_gives_the_same_map_features():
+    """The shipped OracleMap (Occ) policy, trained before the map encoder's first layer was folded, loads
+    into the network (same parameter tree), and its trained map parameters give the same map features
+    through the folded layer as through embedding then convolution."""
+    from pathlib import Path
+
+    import flax.linen as nn
+
+    from longhot_mjx.agents.networks import ConvEncoder, Embedding
+    from longhot_mjx.training.checkpoint import load_policy
+
+    policy = load_policy(Path(__file__).resolve().parents[1] / "checkpoints" / "oraclemap_occ")
+    params = policy.params["params"]
+    sub = {"params": {"map_embed_0": params["map_embed_0"], "ConvEncoder_0": params["ConvEncoder_1"]}}
+
+    class Branch(nn.Module):
+        folded: bool
+
+        @nn.compact
+        def __call__(self, m):
+            enc = ConvEncoder((4, 3, 2), (3, 1, 1), (32, 64, 32), 256, "VALID")
+            embed = Embedding(3, 16, name="map_embed_0")
+            return enc(m, [embed.table()]) if self.folded else enc(embed(m[..., 0]))
+
+    m = jnp.asarray(np.random.default_rng(1).integers(0, 3, (4, 64, 64, 1)), jnp.uint8)
+    ref, ours = Branch(False).apply(sub, m), Branch(True).apply(sub, m)
+    assert float(jnp.mean(ref > 0)) > 0.05
+    np.testing.assert_allclose(ours, ref, rtol=1e-4, atol=1e-4)

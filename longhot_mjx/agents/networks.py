@@ -10,7 +10,9 @@
                      embedding, GRU, three actions (FORWARD, TURN_LEFT, TURN_RIGHT) on `ObjectNavEnv`.
 
 Map encoder: every map channel embedded with its own table (dimension 16), the embeddings concatenated,
-a CNN (kernels 4/3/2, strides 3/1/1, channels 32/64/32) -> Dense 256.
+a CNN (kernels 4/3/2, strides 3/1/1, channels 32/64/32) -> Dense 256. The embeddings and the first
+convolution are linear in a row: they run as one convolution of the maps' one-hot classes with the tables
+folded into its kernel (`FoldedConv`), the same function of the same parameters on fewer input channels.
 
 Calling convention (time-major, as the PPO rollout stores it):
 
@@ -24,7 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Literal
 
 import flax.linen as nn
@@ -99,26 +101,89 @@ class ConvEncoder(nn.Module):
     dtype: str = "float32"
 
     @nn.compact
-    def __call__(self, x: jnp.ndarray) -> jnp.ndarray:
-        x = x.astype(self.dtype)
-        for k, s, c in zip(self.kernels, self.strides, self.channels, strict=True):
+    def __call__(self, x: jnp.ndarray, tables: Sequence[jnp.ndarray] | None = None) -> jnp.ndarray:
+        """With `tables`, `x` holds int classes (N, H, W, C), channel c embedded by ``tables[c]`` before the
+        first convolution (computed as `FoldedConv`); else `x` is the float input (N, H, W, C)."""
+        if tables is None:
+            x = x.astype(self.dtype)
+        for i, (k, s, c) in enumerate(zip(self.kernels, self.strides, self.channels, strict=True)):
             if self.padding == "VALID" and min(x.shape[1:3]) < k:
                 raise ConfigError(
                     f"input of {x.shape[1]}x{x.shape[2]} cells is too small for a {k}x{k} VALID convolution; "
                     "use a larger resolution or network.cnn_padding=SAME"
                 )
-            x = nn.Conv(
-                c,
-                (k, k),
-                (s, s),
-                padding=self.padding,
-                kernel_init=nn.initializers.orthogonal(2**0.5),
-                dtype=self.dtype,
-                conv_general_dilated=conv_for_backend(),
-            )(x)
+            # Named as flax names them unnamed (Conv_0, Conv_1, ...), so checkpoints hold the same tree.
+            if i == 0 and tables is not None:
+                x = FoldedConv(c, k, s, self.padding, self.dtype, name="Conv_0")(x, tables)
+            else:
+                x = nn.Conv(
+                    c,
+                    (k, k),
+                    (s, s),
+                    padding=self.padding,
+                    kernel_init=nn.initializers.orthogonal(2**0.5),
+                    dtype=self.dtype,
+                    conv_general_dilated=conv_for_backend(),
+                    name=f"Conv_{i}",
+                )(x)
             x = nn.relu(x)
         x = x.reshape(x.shape[0], -1)
         return nn.relu(_dense(self.features, dtype=self.dtype)(x)).astype(jnp.float32)
+
+
+class FoldedConv(nn.Module):
+    """Embedding lookups then a convolution, as one convolution of one-hot classes (jittable).
+
+    ``conv(concat_c(tables[c][classes[..., c]]), kernel)`` equals ``conv(concat_c(one_hot(classes[..., c])),
+    K)`` with ``K[h, w, class of c, o] = sum_e tables[c][class, e] * kernel[h, w, e of c, o]``: zero padding
+    of either input adds nothing. The parameters are `nn.Conv`'s (``kernel`` (k, k, sum of the tables'
+    widths, features), ``bias``, initialised alike), so the layer replaces an embedded input's `nn.Conv` in
+    a checkpoint. The input has as many channels as classes (3 + 11 for the two oracle maps) instead of the
+    embeddings' 32, and the tables' gradient is a small contraction of the kernel's instead of a reduction
+    over every cell of every map.
+
+    classes int (N, H, W, C), tables C float32 (classes_c, width_c) -> (N, H', W', features) in `dtype`.
+    """
+
+    features: int
+    kernel_size: int
+    stride: int
+    padding: str = "VALID"
+    dtype: str = "float32"
+
+    @nn.compact
+    def __call__(self, classes: jnp.ndarray, tables: Sequence[jnp.ndarray]) -> jnp.ndarray:
+        if classes.shape[-1] != len(tables):
+            raise ConfigError(f"{classes.shape[-1]} map channel(s) for {len(tables)} embedding table(s)")
+        k, widths = self.kernel_size, [int(t.shape[1]) for t in tables]
+        kernel = self.param(
+            "kernel", nn.initializers.orthogonal(2**0.5), (k, k, sum(widths), self.features), jnp.float32
+        )
+        bias = self.param("bias", nn.initializers.zeros, (self.features,), jnp.float32)
+        starts = np.cumsum([0, *widths])
+        folded = jnp.concatenate(
+            [
+                jnp.einsum("ce,hweo->hwco", t, kernel[:, :, a:b], precision=jax.lax.Precision.HIGHEST)
+                for t, a, b in zip(tables, starts[:-1], starts[1:], strict=True)
+            ],
+            axis=2,
+        )
+        onehot = jnp.concatenate(
+            [
+                jax.nn.one_hot(classes[..., c].astype(jnp.int32), t.shape[0], dtype=self.dtype)
+                for c, t in enumerate(tables)
+            ],
+            axis=-1,
+        )
+        conv = conv_for_backend() or jax.lax.conv_general_dilated
+        y = conv(
+            onehot,
+            folded.astype(self.dtype),
+            (self.stride, self.stride),
+            self.padding,
+            dimension_numbers=("NHWC", "HWIO", "NHWC"),
+        )
+        return y + bias.astype(self.dtype)
 
 
 @jax.custom_vjp
@@ -154,6 +219,10 @@ class Embedding(nn.Embed):
 
     def __call__(self, inputs: jnp.ndarray) -> jnp.ndarray:
         return embedding_lookup(self.embedding, inputs.astype(jnp.int32))
+
+    def table(self) -> jnp.ndarray:
+        """float32 (num_embeddings, features): the table itself (for `FoldedConv`)."""
+        return self.embedding
 
 
 class ScannedGRU(nn.Module):
@@ -198,18 +267,18 @@ class ActorCritic(nn.Module):
             goal = nn.relu(_dense(cfg.state_features)(flat["goal_state"].astype(jnp.float32)))
             feats = [visual, hand, goal, prev]
         if self.kind in ("oraclemap_occ", "oraclemap_occ_obj"):
-            m = flat["map"].astype(jnp.int32)
+            m = flat["map"]
             channels = 1 if self.kind == "oraclemap_occ" else 2
             if m.shape[-1] != channels:
                 raise ConfigError(f"{self.kind} expects a map with {channels} channel(s), got {m.shape[-1]}")
-            emb = [
-                Embedding(MAP_CLASSES[c], cfg.map_embedding, name=f"map_embed_{c}")(m[..., c])
+            tables = [
+                Embedding(MAP_CLASSES[c], cfg.map_embedding, name=f"map_embed_{c}").table()
                 for c in range(channels)
             ]
             feats.append(
                 ConvEncoder(
                     (4, 3, 2), (3, 1, 1), (32, 64, 32), cfg.map_features, cfg.cnn_padding, cfg.compute_dtype
-                )(jnp.concatenate(emb, axis=-1))
+                )(m, tables)
             )
         x = jnp.concatenate(feats, axis=-1).reshape(t, b, -1)
         carry, y = ScannedGRU()(carry, (x, resets))
