@@ -82,6 +82,10 @@ class NetworkConfig:
             raise ValueError(f"compute_dtype must be float32 or bfloat16, got {self.compute_dtype!r}")
 
 
+#: The convolutions' kernel initialiser (their biases start at zero, `nn.Conv`'s default).
+CONV_KERNEL_INIT = nn.initializers.orthogonal(2**0.5)
+
+
 def _dense(features: int, scale: float = np.sqrt(2), dtype: str = "float32") -> nn.Dense:
     return nn.Dense(
         features, kernel_init=nn.initializers.orthogonal(scale), bias_init=nn.initializers.zeros, dtype=dtype
@@ -121,7 +125,7 @@ class ConvEncoder(nn.Module):
                     (k, k),
                     (s, s),
                     padding=self.padding,
-                    kernel_init=nn.initializers.orthogonal(2**0.5),
+                    kernel_init=CONV_KERNEL_INIT,
                     dtype=self.dtype,
                     conv_general_dilated=conv_for_backend(),
                     name=f"Conv_{i}",
@@ -156,10 +160,9 @@ class FoldedConv(nn.Module):
         if classes.shape[-1] != len(tables):
             raise ConfigError(f"{classes.shape[-1]} map channel(s) for {len(tables)} embedding table(s)")
         k, widths = self.kernel_size, [int(t.shape[1]) for t in tables]
-        kernel = self.param(
-            "kernel", nn.initializers.orthogonal(2**0.5), (k, k, sum(widths), self.features), jnp.float32
-        )
-        bias = self.param("bias", nn.initializers.zeros, (self.features,), jnp.float32)
+        # Declared in nn.Conv's order (kernel, then bias), so the same seed gives the same initial values.
+        kernel = self.param("kernel", CONV_KERNEL_INIT, (k, k, sum(widths), self.features), jnp.float32)
+        bias = self.param("bias", nn.initializers.zeros_init(), (self.features,), jnp.float32)
         starts = np.cumsum([0, *widths])
         folded = jnp.concatenate(
             [
