@@ -1,6 +1,26 @@
-"""Test-wide settings: headless MuJoCo rendering and CPU JAX, fixed before anything imports them."""
+"""Test-wide settings: headless MuJoCo rendering and CPU JAX, fixed before anything imports them, and one
+persistent XLA compilation cache for the whole run.
+
+Most of the suite's time is XLA compiling: the same env steps and PPO updates are compiled by several tests,
+in both xdist workers and in the subprocesses some tests start. The first pytest process (the xdist
+controller, or the only one) makes a temporary cache folder and names it in ``JAX_COMPILATION_CACHE_DIR``
+before any worker starts, so every process of the run shares it; it is removed when the run ends. A cache
+folder set by the caller is used and kept.
+"""
 
 import os
+import shutil
+import tempfile
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+_OWN_CACHE: str | None = None
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    _OWN_CACHE = tempfile.mkdtemp(prefix="longhot-test-xla-cache-")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = _OWN_CACHE
+
+
+def pytest_unconfigure(config) -> None:
+    if _OWN_CACHE is not None:
+        shutil.rmtree(_OWN_CACHE, ignore_errors=True)

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from envkit import training_subprocess_env
+
 TESTS = Path(__file__).resolve().parent
 
 SCRIPT = r"""
@@ -46,7 +48,7 @@ json.dump(out, sys.stdout)
 
 @pytest.mark.slow
 def test_four_devices_match_one():
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
+    env = training_subprocess_env(devices=4)
     env["PYTHONPATH"] = os.pathsep.join([str(TESTS), env.get("PYTHONPATH", "")])
     proc = subprocess.run(
         [sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=600

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import socket
 import subprocess
 import sys
@@ -14,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from envkit import training_subprocess_env
 from test_cli_train import NOMAP, TINY
 
 # Columns that are not timings: they must agree between the runs.
@@ -29,8 +29,7 @@ def _free_port() -> int:
 def _train(out: Path, processes: int, *extra: str) -> list[str]:
     """Run `longhot train` on the tiny NoMap config in `processes` processes of 2 // processes CPU devices
     each (2 devices in all); returns each process's output."""
-    env = dict(os.environ, JAX_PLATFORMS="cpu")
-    env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={2 // processes}"
+    env = training_subprocess_env(devices=2 // processes)
     cmd = [sys.executable, "-m", "longhot_mjx.cli", "train", "--out", str(out), "--no-tensorboard", *extra]
     if processes > 1:
         cmd += ["--coordinator", f"localhost:{_free_port()}", "--num-processes", str(processes)]
