@@ -1,8 +1,8 @@
 """Test-wide settings: headless MuJoCo rendering and CPU JAX, fixed before anything imports them, and one
 persistent XLA compilation cache for the whole run.
 
-Most of the suite's time is XLA compiling: the same env steps and PPO updates are compiled by several tests,
-in both xdist workers and in the subprocesses some tests start. The first pytest process (the xdist
+Much of the suite's time is XLA compiling, and the same env steps and PPO updates are compiled by several
+tests, in both xdist workers and in the subprocesses some tests start. The first pytest process (the xdist
 controller, or the only one) makes a temporary cache folder and names it in ``JAX_COMPILATION_CACHE_DIR``
 before any worker starts, so every process of the run shares it; it is removed when the run ends. A cache
 folder set by the caller is used and kept.

@@ -40,7 +40,15 @@ TINY = [
         ("num_envs=6", "num_minibatches"),
     ],
 )
-def test_malformed_config_fails_before_compiling(tmp_path, capsys, override, named):
+def test_malformed_config_fails_before_compiling(tmp_path, capsys, monkeypatch, override, named):
+    import longhot_mjx.training.run as training_run
+
+    def no_build(*args, **kwargs):
+        raise AssertionError("a malformed config reached the env build")
+
+    # Refused before the episode pool and the trainer are built (and so before any compile), whatever the
+    # compile cache holds.
+    monkeypatch.setattr(training_run, "build_env", no_build)
     t0 = time.perf_counter()
     assert main(["train", "--config", str(NOMAP), "--out", str(tmp_path / "run"), override]) == 2
     err = capsys.readouterr().err
