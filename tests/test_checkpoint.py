@@ -168,3 +168,26 @@ def test_checkpoint_written_on_other_devices_loads_here(saved, tmp_path):
     assert jax.tree.all(jax.tree.map(lambda a, b: bool(np.array_equal(a, b)), pol.params, params))
     _, _, o2 = load_train_state(dst)
     assert jax.tree.all(jax.tree.map(lambda a, b: bool(np.array_equal(a, b)), o2, opt_state))
+
+
+@pytest.mark.parametrize("name", ["nomap", "oraclemap_occ", "oraclemap_occ_obj"])
+def test_shipped_transport_policies_load_and_read_their_inputs(name):
+    """Each shipped flat policy loads from its folder alone (policy only, the paper's ~40M steps), acts on
+    observations of its env's shapes, and its GRU state depends on every input it was trained with: the
+    RGB-D view, and for the OracleMap agents each of their map channels."""
+    from pathlib import Path
+
+    pol = load_policy(Path(__file__).resolve().parents[1] / "checkpoints" / name)
+    assert pol.info.agent == name and not pol.info.resumable and pol.info.env_steps >= 39_000_000
+    obs = jax.tree.map(lambda x: x[0], random_obs(name, pol.info.env_config, 1, 4, seed=2))
+    carry, resets = pol.initial_carry(4), jnp.ones(4, bool)
+    actions, state = pol.act(carry, obs, resets, jax.random.PRNGKey(0), greedy=True)
+    assert actions.shape == (4,) and bool(jnp.all((actions >= 0) & (actions < 5)))
+    assert bool(jnp.all(jnp.isfinite(state)))
+    changed = {"rgb": ("rgb", obs["rgb"] // 2)}
+    if name != "nomap":
+        for ch in range(obs["map"].shape[-1]):
+            changed[f"map channel {ch}"] = ("map", obs["map"].at[..., ch].set(0))
+    for what, (key, value) in changed.items():
+        _, state2 = pol.act(carry, dict(obs, **{key: value}), resets, jax.random.PRNGKey(0), greedy=True)
+        assert float(jnp.max(jnp.abs(state2 - state))) > 1e-3, f"{name}'s state ignores its {what}"
