@@ -15,8 +15,8 @@ from longhot_mjx.env.transport import TransportEnv
 def training_subprocess_env(devices: int | None = None) -> dict[str, str]:
     """Environment for a subprocess that trains a tiny config on CPU JAX (`devices` forced host devices if
     given). Such runs spend most of their time compiling, so LLVM's optimisations are off in them
-    (``--xla_backend_optimization_level=0``: the same checks pass, in about 40% less time); the caller's
-    XLA_FLAGS come first."""
+    (``--xla_backend_optimization_level=0``: the same checks pass, sooner); the caller's XLA_FLAGS come
+    first."""
     flags = [os.environ.get("XLA_FLAGS", "")]
     if devices is not None:
         flags.append(f"--xla_force_host_platform_device_count={devices}")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -11,7 +12,7 @@ import numpy as np
 import optax
 import pytest
 
-from longhot_mjx.agents.networks import NetworkConfig, random_params
+from longhot_mjx.agents.networks import NUM_ACTIONS_OF_KIND, NetworkConfig, random_params
 from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.errors import CheckpointError
 from longhot_mjx.training.checkpoint import LoadedPolicy, load_policy, load_train_state, save_checkpoint
@@ -175,14 +176,12 @@ def test_shipped_transport_policies_load_and_read_their_inputs(name):
     """Each shipped flat policy loads from its folder alone (policy only, the paper's ~40M steps), acts on
     observations of its env's shapes, and its GRU state depends on every input it was trained with: the
     RGB-D view, and for the OracleMap agents each of their map channels."""
-    from pathlib import Path
-
     pol = load_policy(Path(__file__).resolve().parents[1] / "checkpoints" / name)
     assert pol.info.agent == name and not pol.info.resumable and pol.info.env_steps >= 39_000_000
     obs = jax.tree.map(lambda x: x[0], random_obs(name, pol.info.env_config, 1, 4, seed=2))
     carry, resets = pol.initial_carry(4), jnp.ones(4, bool)
     actions, state = pol.act(carry, obs, resets, jax.random.PRNGKey(0), greedy=True)
-    assert actions.shape == (4,) and bool(jnp.all((actions >= 0) & (actions < 5)))
+    assert actions.shape == (4,) and bool(jnp.all((actions >= 0) & (actions < NUM_ACTIONS_OF_KIND[name])))
     assert bool(jnp.all(jnp.isfinite(state)))
     changed = {"rgb": ("rgb", obs["rgb"] // 2)}
     if name != "nomap":
