@@ -44,6 +44,7 @@ def tiny_episode(**over):
         container=[3.0, 5.0],
         g_ref=20.0,
         reference_order=[0, 1, 2],
+        g_ref_r=15.0,
     )
     ep.update(over)
     ep["num_objects"] = len(ep["targets"])

@@ -1,7 +1,11 @@
 """Long-HOT metrics (SPEC §6): per episode in JAX, aggregated with 95% confidence intervals on the host.
 
 Success: all K targets delivered. Progress: fraction delivered. %Picked: fraction picked at least once.
-SPL = Success * min(G_ref / G_pl, 1); PPL = Progress * min(G_ref / G_pl, 1), G_pl the length moved.
+SPL = Success * min(G_ref / G_pl, 1); PPL = Progress * min(G_ref / G_pl, 1), G_pl the length moved (the
+factor is 1 when G_pl = 0, as min(G_ref / 0, 1) is). SPL-R and PPL-R (an addition, SPEC §6): the same
+against G_ref^R, the route in G_ref's order that only comes within R of each object and of the goal
+(`scenes.reference`; stored with the episode for R = 1.5 m), so that an agent scores 1 only if it is as
+short; the paper's SPL and PPL stay the primary figures.
 Energy: sum_k d(target_k, goal) now / at the start (geodesic; a held target is at the agent, a delivered
 one at 0).
 """
@@ -17,7 +21,9 @@ import numpy as np
 from longhot_mjx.env.fields import pooled_grid_at
 from longhot_mjx.env.rules import DELIVERED, HELD, WorldState
 
-METRIC_NAMES = ("success", "progress", "spl", "ppl", "energy", "picked")
+#: The paper's metrics (its tables' columns), then SPL-R and PPL-R.
+PAPER_METRICS = ("success", "progress", "spl", "ppl", "energy", "picked")
+METRIC_NAMES = (*PAPER_METRICS, "spl_r", "ppl_r")
 
 
 def goal_distances(
@@ -32,6 +38,11 @@ def goal_distances(
     return jnp.where(world.target_status == DELIVERED, 0.0, d)
 
 
+def efficiency(g_ref: jnp.ndarray, g_pl: jnp.ndarray) -> jnp.ndarray:
+    """min(G_ref / G_pl, 1), which is 1 when G_pl = 0."""
+    return jnp.where(g_pl > 0, jnp.minimum(g_ref / jnp.where(g_pl > 0, g_pl, 1.0), 1.0), 1.0)
+
+
 def episode_metrics(
     world: WorldState,
     g_ref: jnp.ndarray,
@@ -39,14 +50,17 @@ def episode_metrics(
     goal_field: jnp.ndarray,
     origin: jnp.ndarray,
     cell_size: float,
+    g_ref_r: jnp.ndarray | None = None,
 ) -> dict[str, jnp.ndarray]:
-    """The metrics of `world` as if the episode ended now; float32 scalars keyed by `METRIC_NAMES`."""
+    """The metrics of `world` as if the episode ended now; float32 scalars keyed by `METRIC_NAMES`.
+
+    `g_ref_r`: G_ref^R of the episode (SPL-R and PPL-R; G_ref when None).
+    """
     delivered = world.target_status == DELIVERED
     success = jnp.all(delivered).astype(jnp.float32)
     progress = jnp.mean(delivered.astype(jnp.float32))
-    eff = jnp.where(
-        world.path_length > 0, jnp.minimum(g_ref / jnp.maximum(world.path_length, 1e-6), 1.0), 0.0
-    )
+    eff = efficiency(g_ref, world.path_length)
+    eff_r = efficiency(g_ref if g_ref_r is None else g_ref_r, world.path_length)
     energy = jnp.sum(goal_distances(world, goal_field, origin, cell_size)) / jnp.maximum(
         initial_goal_distance, 1e-6
     )
@@ -57,6 +71,8 @@ def episode_metrics(
         "ppl": progress * eff,
         "energy": energy.astype(jnp.float32),
         "picked": jnp.mean(world.picked_ever.astype(jnp.float32)),
+        "spl_r": success * eff_r,
+        "ppl_r": progress * eff_r,
     }
 
 

@@ -1,8 +1,10 @@
 """Episode pools: many episodes, with their scene arrays and geodesic fields, stacked for the device.
 
-Building a pool is host-only (NumPy + scikit-fmm); the resulting `EpisodePool` is a pytree of arrays that
-the jitted environment indexes by episode number. Every episode of a pool has the same number of targets K,
-the same number of box slots and the same (padded) field shape, so one compiled step serves them all.
+Building a pool is host-only (NumPy + scikit-fmm; the fields are `scenes.marching.marching_field`s, whose
+error against the exact geodesics is measured in docs/geodesics.md); the resulting `EpisodePool` is a
+pytree of arrays that the jitted environment indexes by episode number. Every episode of a pool has the
+same number of targets K, the same number of box slots and the same (padded) field shape, so one compiled
+step serves them all.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import scipy.ndimage as ndi
 from flax import struct
 
 from longhot_mjx.errors import EpisodeError, SceneGenerationError
+from longhot_mjx.scenes.marching import marching_domain, marching_field
 from longhot_mjx.scenes.mjcf import SlotCounts, layout_arrays, slots_for
 from longhot_mjx.scenes.objects import CLASS_FURNITURE, CLASS_WALL, TARGET_RGB
 from longhot_mjx.scenes.occupancy import OccupancyGrid
@@ -39,7 +42,8 @@ class EpisodePool:
       target_color: int32 (P, K) palette indices (`objects.TARGET_NAMES`).
       target_rgb: float32 (P, K, 3).
       container: float32 (P, 2).
-      g_ref: float32 (P,) reference path length (m).
+      g_ref: float32 (P,) reference path length G_ref (m).
+      g_ref_r: float32 (P,) reach-aware reference length G_ref^R (m).
       box_min: float32 (P, NB, 3) and box_max: float32 (P, NB, 3) axis-aligned obstacle boxes in the MJCF
         template's slot order (`slots.walls` wall slots, then furniture slots; unused slots are tiny boxes
         parked far below the floor, `box_valid` False).
@@ -64,6 +68,7 @@ class EpisodePool:
     target_rgb: jnp.ndarray
     container: jnp.ndarray
     g_ref: jnp.ndarray
+    g_ref_r: jnp.ndarray
     box_min: jnp.ndarray
     box_max: jnp.ndarray
     box_class: jnp.ndarray
@@ -124,11 +129,15 @@ def _episode_arrays(ep: Any, slots: SlotCounts, cell_size: float) -> dict[str, n
     box_class = np.where(np.arange(slots.boxes) < slots.walls, CLASS_WALL, CLASS_FURNITURE).astype(np.int32)
     box_valid = layout["active"]
     targets = np.asarray(ep.targets, np.float64).reshape(-1, 2)
-    goal_field = extend_field(grid.geodesic_field(np.asarray(ep.goal)), grid.navigable, cell_size)
-    target_fields = np.stack(
-        [extend_field(grid.geodesic_field(t), grid.navigable, cell_size) for t in targets], axis=0
-    )
-    container_field = extend_field(grid.geodesic_field(np.asarray(ep.container)), grid.navigable, cell_size)
+    domain = marching_domain(grid)
+
+    def field(source: np.ndarray) -> np.ndarray:
+        f = marching_field(grid, np.asarray(source, np.float64), domain=domain)
+        return extend_field(f, grid.navigable, cell_size)
+
+    goal_field = field(ep.goal)
+    target_fields = np.stack([field(t) for t in targets], axis=0)
+    container_field = field(ep.container)
     occupied = grid.clearance <= 0.0
     colors = np.asarray(ep.target_colors, np.int32)
     return {
@@ -139,6 +148,7 @@ def _episode_arrays(ep: Any, slots: SlotCounts, cell_size: float) -> dict[str, n
         "target_rgb": TARGET_RGB[colors],
         "container": np.asarray(ep.container, np.float32),
         "g_ref": np.float32(ep.g_ref),
+        "g_ref_r": np.float32(ep.g_ref_r),
         "box_min": box_min,
         "box_max": box_max,
         "box_class": box_class,

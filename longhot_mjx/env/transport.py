@@ -235,7 +235,9 @@ class TransportEnv(Env):
         p, ep = self.pool, world.episode
         if initial is None:
             initial = self._initial_goal_distance(self._initial_world(ep))
-        m = episode_metrics(world, p.g_ref[ep], initial, p.goal_field, p.grid_origin[ep], p.cell_size)
+        m = episode_metrics(
+            world, p.g_ref[ep], initial, p.goal_field, p.grid_origin[ep], p.cell_size, p.g_ref_r[ep]
+        )
         m["g_pl"] = world.path_length
         m["steps"] = world.step.astype(jnp.float32)
         return m

@@ -166,9 +166,18 @@ def summarize(
     return doc
 
 
-def with_range(source: dict[str, Any] | None, size: int, episode_range: tuple[int, int] | None) -> dict:
-    """`source` with ``"range": [start, stop]`` and ``"of": size`` when only a part of it ran."""
+def with_range(
+    source: dict[str, Any] | None,
+    size: int,
+    episode_range: tuple[int, int] | None,
+    episodes: Sequence[Any] = (),
+) -> dict:
+    """`source` with ``"range": [start, stop]`` and ``"of": size`` when only a part of it ran, and the
+    `episodes`' generator version as ``"dataset_version"`` (the version G_ref and G_ref^R come from)."""
     source = dict(source or {})
+    versions = sorted({str(v) for ep in episodes if (v := getattr(ep, "generator_version", None))})
+    if versions:
+        source["dataset_version"] = versions[0] if len(versions) == 1 else ", ".join(versions)
     if episode_range is not None:
         source["range"] = [int(episode_range[0]), int(episode_range[1])]
         source["of"] = int(size)
@@ -177,7 +186,7 @@ def with_range(source: dict[str, Any] | None, size: int, episode_range: tuple[in
 
 def format_table(docs: Sequence[dict[str, Any]]) -> str:
     """A paper-style table: mean and [95% CI] per metric; percentages except Energy (a ratio)."""
-    names = ("Success", "Progress", "SPL", "PPL", "Energy", "Picked")
+    names = ("Success", "Progress", "SPL", "PPL", "Energy", "Picked", "SPL-R", "PPL-R")
     width = 21
     mw = max([22, *(len(d["method"]) + 2 for d in docs)])
     header = f"{'Method':<{mw}}{'N':>6}  " + "".join(f"{n:>{width}}" for n in names)
@@ -185,6 +194,9 @@ def format_table(docs: Sequence[dict[str, Any]]) -> str:
     for d in docs:
         cells = []
         for k in METRIC_NAMES:
+            if k not in d:  # a document from before SPL-R and PPL-R
+                cells.append("—")
+                continue
             m, (lo, hi) = d[k]["mean"], d[k]["ci95"]
             scale, fmt = (1.0, ".2f") if k == "energy" else (100.0, ".1f")
             cells.append(f"{scale * m:{fmt}} [{scale * lo:{fmt}},{scale * hi:{fmt}}]")
@@ -243,7 +255,7 @@ def evaluate_episodes(
         records,
         config,
         checkpoint=checkpoint,
-        source=with_range(source, n, episode_range),
+        source=with_range(source, n, episode_range, episodes),
         seconds=time.perf_counter() - t0,
     )
     if videos:  # recorded in the first chunk's pool: its batches are the evaluation's first ones

@@ -651,7 +651,7 @@ def evaluate_htp_episodes(
         records,
         config,
         checkpoint=checkpoint,
-        source=with_range(source, len(episodes), episode_range),
+        source=with_range(source, len(episodes), episode_range, episodes),
         seconds=time.perf_counter() - t0,
     )
     doc["htp"] = {

@@ -2,7 +2,10 @@
 
 Host-only. Each row is one metrics.json written by `longhot evaluate` (mean and 95% CI per metric, in
 percent except Energy); below the table, each row's command, commit, device and wall time, so every figure
-can be re-run.
+can be re-run. The paper's six metrics come first; SPL-R and PPL-R (against the reach-aware G_ref^R) follow,
+"—" for a document that predates them, and the last column names the version of the episodes
+(`scenes.episodes.EPISODE_GENERATOR_VERSION`, recorded as ``source.dataset_version``; documents written
+before it was recorded used version 1).
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from longhot_mjx.env.metrics import METRIC_NAMES
+from longhot_mjx.env.metrics import METRIC_NAMES, PAPER_METRICS
 from longhot_mjx.errors import LongHotError
 from longhot_mjx.files import write_text
 
@@ -24,6 +27,8 @@ HEADERS = {
     "ppl": "PPL",
     "energy": "Energy",
     "picked": "%Picked",
+    "spl_r": "SPL-R",
+    "ppl_r": "PPL-R",
 }
 
 
@@ -34,13 +39,20 @@ def read_metrics(path: str | os.PathLike) -> dict[str, Any]:
         doc = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as err:
         raise LongHotError(f"{path}: not a readable metrics.json ({err})") from err
-    missing = [k for k in ("method", "episodes", *METRIC_NAMES) if k not in doc]
+    missing = [k for k in ("method", "episodes", *PAPER_METRICS) if k not in doc]
     if missing:
         raise LongHotError(f"{path}: not a metrics.json of `longhot evaluate` (missing {missing})")
     return doc
 
 
+def dataset_version(doc: dict[str, Any]) -> str:
+    """The episodes' generator version of a metrics document ("1" if it predates the field)."""
+    return str((doc.get("source") or {}).get("dataset_version", "1"))
+
+
 def _cell(doc: dict[str, Any], key: str) -> str:
+    if key not in doc:
+        return "—"
     m, (lo, hi) = doc[key]["mean"], doc[key]["ci95"]
     if key == "energy":
         return f"{m:.2f} [{lo:.2f}, {hi:.2f}]"
@@ -52,10 +64,12 @@ def markdown_table(docs: Sequence[dict[str, Any]], labels: Sequence[str] | None 
     labels = list(labels) if labels is not None else [d["method"] for d in docs]
     if len(labels) != len(docs):
         raise ValueError("one label per document")
-    head = "| | Method | N | " + " | ".join(HEADERS[k] for k in METRIC_NAMES) + " |"
-    rule = "|---|---|---:|" + "---:|" * len(METRIC_NAMES)
+    head = "| | Method | N | " + " | ".join(HEADERS[k] for k in METRIC_NAMES) + " | Episodes |"
+    rule = "|---|---|---:|" + "---:|" * len(METRIC_NAMES) + "---:|"
     rows = [
-        f"| {i + 1} | {label} | {d['episodes']} | " + " | ".join(_cell(d, k) for k in METRIC_NAMES) + " |"
+        f"| {i + 1} | {label} | {d['episodes']} | "
+        + " | ".join(_cell(d, k) for k in METRIC_NAMES)
+        + f" | v{dataset_version(d)} |"
         for i, (label, d) in enumerate(zip(labels, docs, strict=True))
     ]
     notes = []

@@ -1,25 +1,26 @@
-"""Long-HOT episodes: constrained sampling (SPEC §2), the reference path G_ref (SPEC §6), validation.
+"""Long-HOT episodes: constrained sampling (SPEC §2), the reference routes (SPEC §6), validation.
 
-Host-only (NumPy / scikit-fmm); nothing here runs under `jit`.
+Host-only (NumPy / scikit-fmm / SciPy); nothing here runs under `jit`.
 
 An episode is sampled in a scene of its split as the paper does: first the goal, then the K targets
 (each within goal-range of the goal, at least obj-dist-min from every other target and at most
 obj-dist-max from at least one other target), then the container and the agent's start within goal-range
-of the goal. Every position is the centre of a navigable cell and every distance is geodesic, read from
-fast-marching fields (`OccupancyGrid.geodesic_field` run on a window around the source and narrow-banded
-to the distance a check needs, `windowed_field`), cached per scene by source cell and band
-(`GeodesicCache`).
+of the goal. Every position is the centre of a navigable cell and every constraint holds for the exact
+geodesic distances (`scenes.geodesics`). Each choice is uniform over the cells that satisfy the constraints
+so far: a candidate is drawn from a superset of them, the cells whose fast-marching distance
+(`scenes.marching`, on a window around the source narrow-banded to the distance a check needs,
+`windowed_field`, cached per scene by `GeodesicCache`) lies within `FIELD_SLACK` of the bounds, and kept if
+its exact distances satisfy them, else dropped and another drawn (the first kept is uniform over the cells
+that satisfy the exact constraints, as long as the superset holds them all). After `MAX_REJECTIONS` drops
+the placement is tried afresh with a new goal.
 Objects are also kept apart in the plane: targets at least `TARGET_SEPARATION` from the goal and each
 other, the container at least `OBJECT_CLEARANCE` from the goal and the targets, and the start at least
 `OBJECT_CLEARANCE` from every object, so no two cylinders overlap and the agent never starts inside one.
 
-Sampling keeps `SAMPLING_MARGIN` inside every geodesic bound, so that an episode still passes its checks
-when a distance is read from the other end's field (fast marching is not exactly symmetric) or on a machine
-whose floating point differs in the last bits; `validate_episode` checks the exact bounds.
-
-Distance conventions (the same in sampling, G_ref and validation): a distance to the goal is read from the
-goal's field; start-container and container-target distances from the container's field; the distance of
-targets i < j from target i's field.
+Sampling keeps `SAMPLING_MARGIN` (a millimetre) inside every geodesic bound, so an episode still passes
+its checks on a machine whose floating point differs in the last bits; `validate_episode` recomputes every
+exact distance and checks the bounds themselves, G_ref, its greedy order and G_ref^R
+(`scenes.reference`).
 
 Determinism: episode ``i`` of ``(split, level, K, seed)`` draws from its own PCG64 stream seeded with
 ``(EPISODE_GENERATOR_VERSION, split, level, K, seed, i)``: it is the same whichever process makes it and
@@ -43,12 +44,17 @@ from typing import Any
 import numpy as np
 
 from longhot_mjx.errors import ConfigError, EpisodeError
+from longhot_mjx.scenes.geodesics import Source, VisibilityGraph, scene_graph
 from longhot_mjx.scenes.levels import TaskLevel, get_level
+from longhot_mjx.scenes.marching import marching_domain, marching_field
 from longhot_mjx.scenes.objects import K_MAX, OBJECT_RADIUS, TARGET_NAMES
 from longhot_mjx.scenes.occupancy import OccupancyGrid
+from longhot_mjx.scenes.reference import compute_reference, distance_table, is_greedy, reach_route_length
 from longhot_mjx.scenes.splits import SPLITS, load_grid, parse_scene_id, scene_id, scene_seeds
 
-EPISODE_GENERATOR_VERSION = "1"
+#: Version of the sampler and of the reference routes. "2": exact geodesics for the constraints, G_ref and
+#: its order, and G_ref^R (version "1" read distances from fast-marching fields).
+EPISODE_GENERATOR_VERSION = "2"
 K_MIN = 1
 #: Least planar distance (m) of the container from the goal and every target, and of the start from
 #: every object (goal, targets, container).
@@ -56,19 +62,21 @@ OBJECT_CLEARANCE = 1.0
 #: Least planar distance (m) between two targets and between a target and the goal (cylinders never touch).
 TARGET_SEPARATION = 2 * OBJECT_RADIUS + 0.1
 #: Sampling stays this far (m) inside every geodesic bound; validation checks the bounds themselves.
-SAMPLING_MARGIN = 0.05
+SAMPLING_MARGIN = 0.001
+#: (relative below, relative above, absolute) slack of the fast-marching superset of candidate cells: a
+#: cell is drawn if its field value is within ``[lo (1 - a) - c, hi (1 + b) + c]`` of a bound ``[lo, hi]``
+#: (the field runs 1.1 % short to 7 % long of the exact distance at worst, ``docs/geodesics.md``).
+FIELD_SLACK = (0.03, 0.10, 0.10)
+#: Candidates dropped (their exact distances fail a bound) before a placement is tried afresh.
+MAX_REJECTIONS = 32
 #: Goal draws per scene draw, and scene draws per episode, before giving up.
 MAX_PLACEMENT_TRIES = 20
 MAX_SCENE_DRAWS = 8
-#: Allowed difference (m) between a stored G_ref and its recomputation (also for near-ties in its order).
-G_REF_TOLERANCE = 0.02
+#: Allowed difference (m) between a stored G_ref or G_ref^R and its recomputation (stored to a millimetre).
+G_REF_TOLERANCE = 0.001
 #: Decimals of stored positions (a millimetre) and yaws (a micro-radian).
 POSITION_DECIMALS = 3
 YAW_DECIMALS = 6
-#: Extra band (m) over a triangle-inequality bound when a field is narrowed to it.
-BAND_SLACK = 0.5
-#: A first guess of geodesic / planar distance when narrowing a G_ref field (a wrong guess costs a retry).
-TORTUOSITY = 1.5
 #: Cells of margin around a narrow-band field's window.
 WINDOW_MARGIN = 3
 #: Cache size (fields) of one scene's `GeodesicCache`.
@@ -99,8 +107,9 @@ class Episode:
       targets: float64 ``(K, 2)`` target cylinders.
       target_colors: K distinct indices into `objects.TARGET_PALETTE`.
       container: float64 ``(2,)`` container (yellow cylinder).
-      g_ref: reference path length G_ref (SPEC §6).
+      g_ref: reference path length G_ref (SPEC §6), centre to centre on exact geodesics.
       reference_order: the targets' indices in G_ref's visiting order.
+      g_ref_r: G_ref^R, the shortest route in that order coming within R of each object (SPEC §6).
       generator_version: `EPISODE_GENERATOR_VERSION` of the code that made it.
     """
 
@@ -119,6 +128,7 @@ class Episode:
     container: np.ndarray
     g_ref: float
     reference_order: tuple[int, ...]
+    g_ref_r: float
     generator_version: str = EPISODE_GENERATOR_VERSION
 
     def __post_init__(self) -> None:
@@ -153,6 +163,7 @@ class Episode:
             "container": _round_list(self.container),
             "g_ref": round(float(self.g_ref), POSITION_DECIMALS),
             "reference_order": list(self.reference_order),
+            "g_ref_r": round(float(self.g_ref_r), POSITION_DECIMALS),
             "generator_version": self.generator_version,
         }
 
@@ -180,7 +191,8 @@ class Episode:
         if not K_MIN <= k <= K_MAX:
             raise EpisodeError(f"episode {eid}: field 'num_objects' must be in {K_MIN}..{K_MAX}, got {k}")
         fields["start_yaw"] = _as_float(d["start_yaw"], eid, "start_yaw")
-        fields["g_ref"] = _as_float(d["g_ref"], eid, "g_ref")
+        for name in ("g_ref", "g_ref_r"):
+            fields[name] = _as_float(d[name], eid, name)
         for name in ("start_position", "goal", "container"):
             fields[name] = _as_points(d[name], eid, name, None)
         fields["targets"] = _as_points(d["targets"], eid, "targets", k)
@@ -235,24 +247,29 @@ def _as_points(v: Any, eid: str, name: str, k: int | None) -> np.ndarray:
 # Geodesic fields of one scene
 
 
-def windowed_field(grid: OccupancyGrid, cell: np.ndarray, band: float | None) -> np.ndarray:
-    """`OccupancyGrid.geodesic_field` from the centre of `cell`, narrowed to `band` metres.
+def windowed_field(
+    grid: OccupancyGrid, cell: np.ndarray, band: float | None, domain: np.ndarray | None = None
+) -> np.ndarray:
+    """`marching.marching_field` from the centre of `cell`, narrowed to `band` metres.
 
     A path no longer than `band` stays within `band` of its source, so the fast march runs on the square
     window of half-side ``band + WINDOW_MARGIN`` around the source only (much faster than the whole grid
-    for a narrow band). Values agree with the whole-grid field to the marching scheme's accuracy (cm).
+    for a narrow band). Values agree with the whole-grid field to the marching scheme's accuracy (mm).
+    `domain`: the grid's `marching.marching_domain`, when known.
 
     Returns:
       float32 ``(H, W)``, inf beyond `band`, off the window, or not navigable.
     """
     cy, cx = int(cell[0]), int(cell[1])
+    domain = marching_domain(grid) if domain is None else domain
+    src = grid.to_world(np.array([cy, cx]))
     if band is None:
-        return grid.geodesic_field(grid.to_world(np.array([cy, cx])))
+        return marching_field(grid, src, domain=domain)
     r = int(math.ceil(band / grid.cell_size)) + WINDOW_MARGIN
     h, w = grid.shape
     y0, y1, x0, x1 = max(cy - r, 0), min(cy + r + 1, h), max(cx - r, 0), min(cx + r + 1, w)
     if (y0, x0, y1, x1) == (0, 0, h, w):
-        return grid.geodesic_field(grid.to_world(np.array([cy, cx])), max_distance=band)
+        return marching_field(grid, src, max_distance=band, domain=domain)
     sub = OccupancyGrid(
         navigable=grid.navigable[y0:y1, x0:x1],
         origin=grid.origin + np.array([x0, y0]) * grid.cell_size,
@@ -261,7 +278,7 @@ def windowed_field(grid: OccupancyGrid, cell: np.ndarray, band: float | None) ->
         labels=grid.labels[y0:y1, x0:x1],
     )
     out = np.full((h, w), np.inf, np.float32)
-    out[y0:y1, x0:x1] = sub.geodesic_field(grid.to_world(np.array([cy, cx])), max_distance=band)
+    out[y0:y1, x0:x1] = marching_field(sub, src, max_distance=band, domain=domain[y0:y1, x0:x1])
     return out
 
 
@@ -269,7 +286,7 @@ class GeodesicCache:
     """Geodesic fields of one grid, cached by (source cell, band); an LRU of at most `max_fields` fields.
 
     Sources are snapped to cell centres, so two points in one cell share a field. The band (`max_distance`
-    of `OccupancyGrid.geodesic_field`) is part of the key: a narrow field is never served for a wider band.
+    of `marching.marching_field`) is part of the key: a narrow field is never served for a wider band.
 
     Attributes:
       grid: the scene's `OccupancyGrid`.
@@ -286,6 +303,7 @@ class GeodesicCache:
         )
         self.max_fields = max_fields
         self.computed = 0
+        self.domain = marching_domain(grid)
 
     def field(self, xy: np.ndarray, band: float | None = None) -> np.ndarray:
         """float32 ``(H, W)`` distances from the centre of the cell under `xy` (inf beyond `band`)."""
@@ -295,7 +313,7 @@ class GeodesicCache:
         if f is not None:
             self._fields.move_to_end(key)
             return f
-        f = windowed_field(self.grid, cell, band)
+        f = windowed_field(self.grid, cell, band, self.domain)
         f.setflags(write=False)
         self._fields[key] = f
         self.computed += 1
@@ -313,104 +331,7 @@ class GeodesicCache:
 
 
 # ---------------------------------------------------------------------------------------------------------
-# G_ref
-
-
-def _pair_distances(
-    cache: GeodesicCache, targets: np.ndarray, band: float | None, full: bool = False
-) -> np.ndarray:
-    """float64 ``(K, K)`` target distances: entry (i, j) and (j, i), i < j, from target i's field."""
-    k = len(targets)
-    d = np.zeros((k, k))
-    for i in range(k - 1):
-        row = cache.distance(targets[i], targets[i + 1 :], None if full else band)
-        d[i, i + 1 :] = row
-        d[i + 1 :, i] = row
-    return d
-
-
-def _planar(a: np.ndarray, b: np.ndarray) -> float:
-    return float(math.hypot(a[0] - b[0], a[1] - b[1]))
-
-
-def _bands(planar: float, bound: float, narrow: bool) -> list[float | None]:
-    """Bands to try in turn for a distance of planar length `planar` known to be at most `bound`.
-
-    First `TORTUOSITY` times the planar distance plus a metre, then `bound`, then the whole grid (which
-    only matters if `bound` was wrong, e.g. an unreachable point); all rounded up to 0.1 m so the keys
-    are stable. Without `narrow`, the whole grid only.
-    """
-    if not narrow or not math.isfinite(bound):
-        return [None]
-    guess, bound = math.ceil((TORTUOSITY * planar + 1.0) * 10) / 10, math.ceil(bound * 10) / 10
-    return ([guess] if guess < bound else []) + [bound, None]
-
-
-def compute_g_ref(
-    grid_or_cache: OccupancyGrid | GeodesicCache,
-    start: np.ndarray,
-    container: np.ndarray,
-    targets: np.ndarray,
-    goal: np.ndarray,
-    level: TaskLevel | None = None,
-) -> tuple[float, tuple[int, ...]]:
-    """G_ref (SPEC §6) and its visiting order.
-
-    start -> container -> repeatedly the geodesically closest remaining target (ties: lowest index) ->
-    goal, summing geodesic distances. `level` only narrows the fields computed (a speed-up: the result
-    agrees with whole-grid fields to the fast-marching accuracy, about a centimetre).
-
-    Args:
-      start, container, goal: float ``(2,)``; targets: float ``(K, 2)``.
-    Returns:
-      (g_ref in metres, order of target indices).
-    Raises:
-      EpisodeError: if some leg is unreachable.
-    """
-    cache = grid_or_cache if isinstance(grid_or_cache, GeodesicCache) else GeodesicCache(grid_or_cache)
-    start, container, goal = (np.asarray(p, np.float64).reshape(2) for p in (start, container, goal))
-    targets = np.asarray(targets, np.float64).reshape(-1, 2)
-    goal_band, target_band = (level.goal_range[1], level.obj_dist_max) if level else (None, None)
-    to_goal = cache.distance(goal, np.vstack([start, container, targets]), goal_band)
-    if not np.all(np.isfinite(to_goal)):
-        to_goal = cache.distance(goal, np.vstack([start, container, targets]), None)
-    # By the triangle inequality through the goal, the start and the nearest target lie within `bound` of
-    # the container (the slack covers the fast-marching error); most often they are within a small multiple
-    # of their planar distance, so that narrower band is tried first.
-    bound = to_goal[1] + max(to_goal[0], to_goal[2:].min()) + BAND_SLACK
-    planar = max(_planar(container, start), min(_planar(container, t) for t in targets))
-    from_container = np.full(1 + len(targets), np.inf)
-    for band in _bands(planar, bound, level is not None):
-        from_container = cache.distance(container, np.vstack([start, targets]), band)
-        if np.isfinite(from_container[0]) and np.any(np.isfinite(from_container[1:])):
-            break
-    pairs = _pair_distances(cache, targets, target_band)
-    total = float(from_container[0])
-    if not math.isfinite(total):
-        raise EpisodeError("G_ref: the container is unreachable from the start")
-    remaining = list(range(len(targets)))
-    order: list[int] = []
-    while remaining:
-        cand = from_container[1:][remaining] if not order else pairs[order[-1], remaining]
-        if order and not np.any(np.isfinite(cand)):
-            # Every remaining target is beyond the pair band: read them from the previous target's own
-            # field, narrowed as for the container.
-            prev = order[-1]
-            bound = to_goal[2 + prev] + to_goal[2:][remaining].min() + BAND_SLACK
-            planar = min(_planar(targets[prev], targets[j]) for j in remaining)
-            for band in _bands(planar, bound, level is not None):
-                cand = cache.distance(targets[prev], targets[remaining], band)
-                if np.any(np.isfinite(cand)):
-                    break
-        if not np.any(np.isfinite(cand)):
-            raise EpisodeError("G_ref: a target is unreachable")
-        best = int(np.argmin(cand))
-        total += float(cand[best])
-        order.append(remaining.pop(best))
-    last = to_goal[2 + order[-1]]
-    if not np.isfinite(last):
-        raise EpisodeError("G_ref: the goal is unreachable")
-    return total + float(last), tuple(order)
+# Reference routes and paths
 
 
 def reference_waypoints(ep: Episode) -> np.ndarray:
@@ -522,44 +443,82 @@ def _far_from(points: np.ndarray, others: Sequence[np.ndarray], min_dist: float)
     return ok
 
 
+def _superset(lo: float, hi: float) -> tuple[float, float]:
+    """Field bounds of the superset of the cells whose exact distance lies in ``[lo, hi]`` (`FIELD_SLACK`)."""
+    below, above, absolute = FIELD_SLACK
+    return lo * (1 - below) - absolute, hi * (1 + above) + absolute
+
+
+def _draw(rng: np.random.Generator, cand: np.ndarray, accept: Callable[[int], bool]) -> int | None:
+    """A uniform draw from `cand` kept if `accept` holds, else dropped for another; None when `cand` runs
+    out or after `MAX_REJECTIONS` drops."""
+    for _ in range(MAX_REJECTIONS + 1):
+        if len(cand) == 0:
+            return None
+        pos = int(rng.integers(len(cand)))
+        if accept(int(cand[pos])):
+            return int(cand[pos])
+        cand = np.delete(cand, pos)
+    return None
+
+
 def _place(
-    cache: GeodesicCache, lvl: TaskLevel, k: int, rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    cache: GeodesicCache, graph: VisibilityGraph, lvl: TaskLevel, k: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[int, Source]] | None:
     """One try at goal, targets, container and start in one scene; None if some step has no candidate.
 
-    Every choice is uniform over the navigable cells that satisfy the constraints so far (targets one by
-    one: each new target within obj-dist-max of an earlier one, so every target has such a neighbour).
+    Every choice is uniform over the navigable cells that satisfy the constraints so far on exact
+    distances (targets one by one: each new target within obj-dist-max of an earlier one, so every target
+    has such a neighbour), drawn from a fast-marching superset (module docstring). Also returns the
+    targets' `Source`s, keyed by their index in ``[start, container, *targets, goal]``.
     """
     m = SAMPLING_MARGIN
     lo, hi = lvl.goal_range
+    field_lo, field_hi = _superset(lo, hi)
+    pair_lo = _superset(lvl.obj_dist_min, lvl.obj_dist_min)[0]
+    pair_hi = _superset(lvl.obj_dist_max, lvl.obj_dist_max)[1]
     goal = cache.centres[int(rng.integers(len(cache.centres)))]
-    dg = cache.at_cells(goal, hi)
-    ring = np.flatnonzero((dg >= lo + m) & (dg <= hi - m))  # candidate cells for everything else
+    dg = cache.at_cells(goal, field_hi)
+    ring = np.flatnonzero((dg >= field_lo) & (dg <= field_hi))  # candidate cells for everything else
     pts = cache.centres[ring]
     flat = cache.flat_cells[ring]
+    sources = [graph.source(goal)]  # the goal, then each target placed
+
+    def exact(c: int) -> np.ndarray:
+        """Exact distances from the goal and each target placed so far to candidate `c`."""
+        return graph.distances(sources, pts[c][None])[:, 0]
+
+    def in_ring(d: float) -> bool:
+        return lo + m <= d <= hi - m
+
+    def target_ok(c: int) -> bool:
+        d = exact(c)
+        if not in_ring(d[0]) or np.any(d[1:] < lvl.obj_dist_min + m):
+            return False
+        return len(d) == 1 or bool(np.any(d[1:] <= lvl.obj_dist_max - m))
+
     free = _far_from(pts, [goal], TARGET_SEPARATION)
     within = np.ones(len(ring), bool)
-    targets: list[np.ndarray] = []
     for j in range(k):
-        cand = np.flatnonzero(free & within)
-        if len(cand) == 0:
+        c = _draw(rng, np.flatnonzero(free & within), target_ok)
+        if c is None:
             return None
-        t = pts[int(cand[rng.integers(len(cand))])]
-        targets.append(t)
+        sources.append(graph.source(pts[c]))
         if j < k - 1:
-            dt = cache.field(t, lvl.obj_dist_max).ravel()[flat]
-            free &= (dt >= lvl.obj_dist_min + m) & _far_from(pts, [t], TARGET_SEPARATION)
-            near = dt <= lvl.obj_dist_max - m
-            within = within | near if j > 0 else near
+            dt = cache.field(pts[c], pair_hi).ravel()[flat]
+            free &= (dt >= pair_lo) & _far_from(pts, [pts[c]], TARGET_SEPARATION)
+            within = within | (dt <= pair_hi) if j > 0 else dt <= pair_hi
+    targets = np.array([s.point for s in sources[1:]])
     cand = np.flatnonzero(_far_from(pts, [goal, *targets], OBJECT_CLEARANCE))
-    if len(cand) == 0:
+    c = _draw(rng, cand, lambda c: in_ring(float(sources[0].to(pts[c][None])[0])))
+    if c is None:
         return None
-    container = pts[int(cand[rng.integers(len(cand))])]
+    container = pts[c]
     cand = cand[_far_from(pts[cand], [container], OBJECT_CLEARANCE)]
-    if len(cand) == 0:
+    c = _draw(rng, cand, lambda c: in_ring(float(sources[0].to(pts[c][None])[0])))
+    if c is None:
         return None
-    start = pts[int(cand[rng.integers(len(cand))])]
-    return goal, np.asarray(targets), container, start
+    return goal, targets, container, pts[c], {2 + j: s for j, s in enumerate(sources[1:])}
 
 
 def sample_episode(split: str, level: str, num_objects: int, seed: int, index: int) -> Episode:
@@ -573,17 +532,20 @@ def sample_episode(split: str, level: str, num_objects: int, seed: int, index: i
     rng = episode_rng(split, level, num_objects, seed, index)
     for _ in range(MAX_SCENE_DRAWS):
         sseed = int(seeds[int(rng.integers(len(seeds)))])
-        cache = scene_cache(family, sseed)
+        cache, graph = scene_cache(family, sseed), scene_graph(family, sseed)
         for _ in range(MAX_PLACEMENT_TRIES):
-            placed = _place(cache, lvl, int(num_objects), rng)
+            placed = _place(cache, graph, lvl, int(num_objects), rng)
             if placed is None:
                 continue
-            goal, targets, container, start = placed
+            goal, targets, container, start, sources = placed
             yaw = round(float(rng.uniform(0.0, _TWO_PI)), YAW_DECIMALS) % _TWO_PI
             colors = tuple(
                 int(c) for c in rng.choice(len(TARGET_NAMES), size=int(num_objects), replace=False)
             )
-            g_ref, order = compute_g_ref(cache, start, container, targets, goal, lvl)
+            pts = np.vstack([start, container, targets, goal])
+            ref = compute_reference(
+                graph, start, container, targets, goal, table=distance_table(graph, pts, sources)
+            )
             return Episode(
                 episode_id=episode_id(split, level, num_objects, seed, index),
                 scene_id=scene_id(family, sseed),
@@ -598,8 +560,9 @@ def sample_episode(split: str, level: str, num_objects: int, seed: int, index: i
                 targets=targets,
                 target_colors=colors,
                 container=container,
-                g_ref=round(g_ref, POSITION_DECIMALS),
-                reference_order=order,
+                g_ref=round(ref.g_ref, POSITION_DECIMALS),
+                reference_order=ref.order,
+                g_ref_r=round(ref.g_ref_r, POSITION_DECIMALS),
             )
     raise EpisodeError(
         f"cannot place episode {index} of split {split!r}, level {level!r}, K={num_objects}, seed {seed}: "
@@ -722,6 +685,15 @@ def sample_episodes(
 # Validation
 
 
+def version_problem(version: str) -> str:
+    """Why episodes of generator `version` cannot be used, and what to do about it."""
+    return (
+        f"{version!r} is not this code's {EPISODE_GENERATOR_VERSION!r} (version {EPISODE_GENERATOR_VERSION} "
+        "measures every distance, G_ref and G_ref^R on exact geodesics): regenerate the episodes with "
+        "`longhot generate` and the same split, level, --episodes, --objects and --seed"
+    )
+
+
 def _fail(ep: Episode, field: str, problem: str) -> EpisodeError:
     return EpisodeError(f"episode {ep.episode_id}: field {field!r}: {problem}")
 
@@ -730,23 +702,22 @@ def _fmt(p: np.ndarray) -> str:
     return "(" + ", ".join(f"{v:.3f}" for v in np.ravel(p)) + ")"
 
 
-def validate_episode(ep: Episode, grid: OccupancyGrid | GeodesicCache | None = None) -> None:
-    """Re-check every constraint of `ep` in its scene's grid (loaded from the splits when None).
+def validate_episode(
+    ep: Episode, grid: OccupancyGrid | GeodesicCache | None = None, graph: VisibilityGraph | None = None
+) -> None:
+    """Re-check every constraint of `ep` in its scene (grid and visibility graph loaded when None).
 
     Checks: generator version; ids (scene id vs family/seed, split's family and seeds, episode id vs split,
     level and K); K and shapes; colours distinct palette indices; yaw in [0, 2π); every position finite,
-    at a navigable cell's centre; goal-range of the targets, container and start; obj-dist-min between all
-    targets and obj-dist-max to at least one other; planar clearances; G_ref and its greedy order recomputed.
+    at a navigable cell's centre; on exact geodesic distances, goal-range of the targets, container and
+    start, obj-dist-min between all targets and obj-dist-max to at least one other; planar clearances;
+    G_ref, its greedy order (`reference.is_greedy`) and G_ref^R recomputed.
 
     Raises:
       EpisodeError: naming the episode id and the field at fault.
     """
     if ep.generator_version != EPISODE_GENERATOR_VERSION:
-        raise _fail(
-            ep,
-            "generator_version",
-            f"{ep.generator_version!r} is not this code's {EPISODE_GENERATOR_VERSION!r}",
-        )
+        raise _fail(ep, "generator_version", version_problem(ep.generator_version))
     if ep.split not in SPLITS:
         raise _fail(ep, "split", f"unknown split {ep.split!r}")
     try:
@@ -789,13 +760,8 @@ def validate_episode(ep: Episode, grid: OccupancyGrid | GeodesicCache | None = N
     if not (math.isfinite(ep.start_yaw) and 0.0 <= ep.start_yaw < _TWO_PI):
         raise _fail(ep, "start_yaw", f"{ep.start_yaw} is not in [0, 2π)")
 
-    if grid is None:
-        cache = scene_cache(ep.scene_family, ep.scene_seed)
-    elif isinstance(grid, GeodesicCache):
-        cache = grid
-    else:
-        cache = GeodesicCache(grid)
-    g = cache.grid
+    g = load_grid(ep.scene_family, ep.scene_seed) if grid is None else grid
+    g = g.grid if isinstance(g, GeodesicCache) else g
     for name in shapes:
         pts = getattr(ep, name).reshape(-1, 2)
         nav = g.is_navigable(pts)
@@ -807,22 +773,20 @@ def validate_episode(ep: Episode, grid: OccupancyGrid | GeodesicCache | None = N
             if np.max(np.abs(p - centre[i])) > 1.5 * 10**-POSITION_DECIMALS:
                 raise _fail(ep, label, f"{_fmt(p)} is not a cell centre (nearest {_fmt(centre[i])})")
 
+    graph = scene_graph(ep.scene_family, ep.scene_seed) if graph is None else graph
+    pts = np.vstack([ep.start_position, ep.container, ep.targets, ep.goal])
+    labels = ["start_position", "container", *(f"targets[{i}]" for i in range(k)), "goal"]
+    for label, p, ok in zip(labels, pts, graph.free_mask(pts), strict=True):
+        if not ok:
+            raise _fail(ep, label, f"{_fmt(p)} is closer than the agent radius to an obstacle")
+    d = distance_table(graph, pts)
     lo, hi = lvl.goal_range
-    for name, pts in (
-        ("targets", ep.targets),
-        ("container", ep.container[None]),
-        ("start_position", ep.start_position[None]),
-    ):
-        d = cache.distance(ep.goal, pts, hi)
-        for i, di in enumerate(d):
-            if not lo <= di <= hi:
-                label = f"{name}[{i}]" if name == "targets" else name
-                raise _fail(
-                    ep,
-                    label,
-                    f"geodesic distance to the goal {di:.3f} m is outside [{lo}, {hi}] ({ep.level})",
-                )
-    pairs = _pair_distances(cache, ep.targets, lvl.obj_dist_max)
+    for label, di in zip(labels[:-1], d[:-1, -1], strict=True):
+        if not lo <= di <= hi:
+            raise _fail(
+                ep, label, f"geodesic distance to the goal {di:.3f} m is outside [{lo}, {hi}] ({ep.level})"
+            )
+    pairs = d[2 : 2 + k, 2 : 2 + k]
     for i in range(k):
         for j in range(i + 1, k):
             if pairs[i, j] < lvl.obj_dist_min:
@@ -853,25 +817,26 @@ def validate_episode(ep: Episode, grid: OccupancyGrid | GeodesicCache | None = N
         if planar(ep.start_position, p) < OBJECT_CLEARANCE:
             raise _fail(ep, "start_position", f"closer than {OBJECT_CLEARANCE} m (planar) to {other}")
 
-    _check_g_ref(ep, cache, lvl)
+    _check_reference(ep, graph, d)
 
 
-def _check_g_ref(ep: Episode, cache: GeodesicCache, lvl: TaskLevel) -> None:
-    """G_ref within `G_REF_TOLERANCE` of its recomputation, and the stored order greedy up to near-ties."""
+def _check_reference(ep: Episode, graph: VisibilityGraph, d: np.ndarray) -> None:
+    """G_ref and G_ref^R within `G_REF_TOLERANCE` of their recomputation, the order greedy (tie rule)."""
+    k = ep.num_objects
     try:
-        g_ref, order = compute_g_ref(cache, ep.start_position, ep.container, ep.targets, ep.goal, lvl)
+        ref = compute_reference(graph, ep.start_position, ep.container, ep.targets, ep.goal, table=d)
     except EpisodeError as err:
         raise _fail(ep, "g_ref", str(err)) from None
+    g_ref, g_ref_r = ref.g_ref, ref.g_ref_r
+    if tuple(ref.order) != ep.reference_order:
+        # Another order is accepted only if it is greedy too (a tie); its own lengths are then the truth.
+        if not is_greedy(ep.reference_order, d[1, 2 : 2 + k], d[2 : 2 + k, 2 : 2 + k]):
+            raise _fail(ep, "reference_order", f"{ep.reference_order} is not G_ref's order {ref.order}")
+        stops = [0, 1, *(2 + j for j in ep.reference_order), 2 + k]
+        g_ref = float(sum(d[a, b] for a, b in zip(stops[:-1], stops[1:], strict=True)))
+        centres = np.vstack([ep.container, ep.targets[list(ep.reference_order)], ep.goal])
+        g_ref_r = min(g_ref, reach_route_length(graph, ep.start_position, centres))
     if abs(g_ref - ep.g_ref) > G_REF_TOLERANCE:
         raise _fail(ep, "g_ref", f"stored {ep.g_ref:.3f} m, recomputed {g_ref:.3f} m")
-    if tuple(order) == ep.reference_order:
-        return
-    # A different order is accepted only if each step is a closest remaining target up to the tolerance.
-    full = _pair_distances(cache, ep.targets, None, full=True)
-    legs = cache.distance(ep.container, ep.targets, None)
-    remaining = set(range(ep.num_objects))
-    for j in ep.reference_order:
-        if legs[j] > min(legs[r] for r in remaining) + G_REF_TOLERANCE:
-            raise _fail(ep, "reference_order", f"{ep.reference_order} is not G_ref's order {order}")
-        remaining.discard(j)
-        legs = full[j]
+    if abs(g_ref_r - ep.g_ref_r) > G_REF_TOLERANCE:
+        raise _fail(ep, "g_ref_r", f"stored {ep.g_ref_r:.3f} m, recomputed {g_ref_r:.3f} m")
