@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -14,28 +15,40 @@ from hypothesis import strategies as st
 
 from longhot_mjx.errors import ConfigError, EpisodeError
 from longhot_mjx.scenes import episodes as E
+from longhot_mjx.scenes.floorplan import TinyGenerator
+from longhot_mjx.scenes.geodesics import VisibilityGraph, arc_excess
 from longhot_mjx.scenes.levels import TaskLevel, get_level, load_levels, parse_levels
+from longhot_mjx.scenes.marching import marching_field
 from longhot_mjx.scenes.objects import K_MAX, OBJECT_RADIUS, TARGET_NAMES
-from longhot_mjx.scenes.splits import SPLITS, load_grid
+from longhot_mjx.scenes.reference import compute_reference, reach_route_length
+from longhot_mjx.scenes.splits import SPLITS, load_grid, load_plan
 
+#: sha256 of `json.dumps([ep.to_dict() ...], sort_keys=True)` of test/default/K=4/seed 0, episodes 0..2,
+#: with scene GENERATOR_VERSION "2" and EPISODE_GENERATOR_VERSION "2". It guards against an accidental change
+#: of the episodes. A deliberate change of the scenes (which bumps floorplan.GENERATOR_VERSION, recorded in
+#: every dataset header) or of the sampler or of the reference routes (bump EPISODE_GENERATOR_VERSION)
+#: re-pins it.
+PINNED_DIGEST = "d9ea54035ecaf1d8eb7f8ad8e39f628b48022d4d292333c732b2c05df3c21780"
 #: Dijkstra on the 8-connected grid overestimates a straight distance by up to 1/cos(22.5°) ≈ 8.24%.
 OCTILE = 1.0824
-#: Slack (m) for cell quantisation and the fast-marching error when comparing with another method.
-SLACK = 0.15
-#: sha256 of `json.dumps([ep.to_dict() ...], sort_keys=True)` of test/default/K=4/seed 0, episodes 0..2,
-#: with scene GENERATOR_VERSION "2". It guards against an accidental change of the episodes. A deliberate
-#: change of the scenes (which bumps floorplan.GENERATOR_VERSION, recorded in every dataset header) or of
-#: the sampler or the geodesic fields (bump EPISODE_GENERATOR_VERSION) re-pins it.
-PINNED_DIGEST = "d25c6d5ff5009256fde3815770b5b02843d43796123e00b10a6e425495ac52b4"
+#: Relative slack between the distances of two visibility graphs (32- and 64-gons): both are within
+#: 1/cos(pi/32) - 1 = 0.48 % of the truth on the arcs, exact on the straight parts.
+GRAPH_SLACK = 0.005
 
 
-def _ind_fields(grid, sources):
-    """Independent distances: Dijkstra (octile-biased) and whole-grid FMM fields from each source."""
-    return [(grid.dijkstra_field(s), grid.geodesic_field(s)) for s in sources]
+@functools.lru_cache(maxsize=4)
+def _finer_graph(family: str, seed: int) -> VisibilityGraph:
+    """A second visibility graph of a scene, on 64-gons: distances computed apart from the sampler's."""
+    return VisibilityGraph.from_plan(load_plan(family, seed), sides=64)
 
 
 def check_episode_independently(ep: E.Episode) -> None:
-    """Every SPEC §2 constraint of `ep`, recomputed here without `validate_episode`."""
+    """Every SPEC §2 constraint of `ep`, recomputed here without `validate_episode`.
+
+    Distances come from a visibility graph on 64-gons (the sampler's uses 32-gons), so they differ from the
+    sampler's by up to `GRAPH_SLACK`; bounds are checked to that slack, the greedy order up to it, and G_ref
+    and G_ref^R against their recomputation on this graph.
+    """
     lvl = get_level(ep.level)
     family, seeds = SPLITS[ep.split]
     assert ep.scene_family == family and ep.scene_seed in seeds
@@ -46,30 +59,26 @@ def check_episode_independently(ep: E.Episode) -> None:
     assert sorted(ep.reference_order) == list(range(k))
     assert 0.0 <= ep.start_yaw < 2 * math.pi
     grid = load_grid(ep.scene_family, ep.scene_seed)
-    pts = np.vstack([ep.goal, ep.targets, ep.container, ep.start_position])
+    pts = np.vstack([ep.start_position, ep.container, ep.targets, ep.goal])
     # Every position is the centre of a navigable cell (cell index computed here, not by the grid).
     ij = np.floor((pts - grid.origin) / grid.cell_size).astype(int)
     assert np.all(grid.navigable[ij[:, 1], ij[:, 0]])
     np.testing.assert_allclose(pts, grid.origin + (ij + 0.5) * grid.cell_size, atol=1e-6)
-    (goal_dij, goal_fmm), *target_fields = _ind_fields(grid, [ep.goal, *ep.targets])
+    g = _finer_graph(ep.scene_family, ep.scene_seed)
+    d = np.array([g.source(p).to(pts) for p in pts])
+    np.testing.assert_allclose(d, d.T, rtol=1e-9, atol=1e-9)
+    slack = GRAPH_SLACK * d
+
     lo, hi = lvl.goal_range
-
-    def at(field, p):
-        c = np.floor((np.asarray(p) - grid.origin) / grid.cell_size).astype(int)
-        return float(field[c[1], c[0]])
-
-    for p in [*ep.targets, ep.container, ep.start_position]:
-        d_dij, d_fmm = at(goal_dij, p), at(goal_fmm, p)
-        assert lo - SLACK <= d_fmm <= hi + SLACK
-        assert d_dij >= lo - SLACK and d_dij / OCTILE <= hi + SLACK
+    for i in range(k + 2):  # start, container, targets: within the goal range of the goal
+        assert lo - slack[i, -1] <= d[i, -1] <= hi + slack[i, -1]
+    t = d[2 : 2 + k, 2 : 2 + k]
+    st_ = slack[2 : 2 + k, 2 : 2 + k]
     for i in range(k):
-        d_dij = [at(target_fields[i][0], ep.targets[j]) for j in range(k) if j != i]
-        d_fmm = [at(target_fields[i][1], ep.targets[j]) for j in range(k) if j != i]
-        assert all(d >= lvl.obj_dist_min - SLACK for d in d_fmm)
-        assert all(d >= lvl.obj_dist_min - SLACK for d in d_dij)
+        others = [j for j in range(k) if j != i]
+        assert all(t[i, j] >= lvl.obj_dist_min - st_[i, j] for j in others)
         if k > 1:
-            assert min(d_fmm) <= lvl.obj_dist_max + SLACK
-            assert min(d_dij) / OCTILE <= lvl.obj_dist_max + SLACK
+            assert min(t[i, j] - st_[i, j] for j in others) <= lvl.obj_dist_max
     # Planar clearances: no two cylinders overlap; the container and the start keep 1 m from the objects.
     objs = np.vstack([ep.goal, ep.targets])
     for i in range(len(objs)):
@@ -77,24 +86,21 @@ def check_episode_independently(ep: E.Episode) -> None:
             assert np.hypot(*(objs[i] - objs[j])) > 2 * OBJECT_RADIUS
     assert np.min(np.hypot(*(objs - ep.container).T)) >= 1.0 - 1e-9
     assert np.min(np.hypot(*(np.vstack([objs, ep.container]) - ep.start_position).T)) >= 1.0 - 1e-9
-    # G_ref over whole-grid FMM fields from the container and every target, along the stored order, which
-    # must be greedy: each target is the nearest remaining one up to the marching error (two fields seen from
-    # either end differ by centimetres, so a near tie may go either way, and then the totals differ by
-    # metres). The same legs by Dijkstra bound it from above and (octile bias) from below.
-    c_dij, c_fmm = grid.dijkstra_field(ep.container), grid.geodesic_field(ep.container)
-    legs, dij = [at(c_fmm, ep.start_position)], [at(c_dij, ep.start_position)]
-    prev, remaining, order = (c_dij, c_fmm), list(range(k)), list(ep.reference_order)
-    for j in order:
-        d = {r: at(prev[1], ep.targets[r]) for r in remaining}
-        assert d[j] <= min(d.values()) + SLACK, (j, d)
-        legs.append(d[j])
-        dij.append(at(prev[0], ep.targets[j]))
+    # G_ref along the stored order, which must be greedy: each target the nearest remaining one (up to the
+    # two graphs' difference).
+    prev, remaining, legs = 1, list(range(k)), [d[0, 1]]
+    for j in ep.reference_order:
+        cand = {r: d[prev, 2 + r] for r in remaining}
+        assert cand[j] <= min(cand.values()) * (1 + 2 * GRAPH_SLACK), (j, cand)
+        legs.append(cand[j])
         remaining.remove(j)
-        prev = target_fields[j]
-    legs.append(at(goal_fmm, ep.targets[order[-1]]))
-    dij.append(at(goal_dij, ep.targets[order[-1]]))
-    assert ep.g_ref == pytest.approx(sum(legs), abs=0.05 * (k + 2))
-    assert sum(dij) / OCTILE - SLACK <= ep.g_ref <= sum(dij) + SLACK
+        prev = 2 + j
+    legs.append(d[prev, -1])
+    assert ep.g_ref == pytest.approx(sum(legs), rel=GRAPH_SLACK, abs=2e-3)
+    centres = np.vstack([ep.container, ep.targets[list(ep.reference_order)], ep.goal])
+    g_ref_r = reach_route_length(g, ep.start_position, centres, circle_points=96)
+    assert ep.g_ref_r <= ep.g_ref + 1e-3
+    assert ep.g_ref_r == pytest.approx(g_ref_r, rel=GRAPH_SLACK, abs=0.03)
 
 
 # -- levels ------------------------------------------------------------------------------------------------
@@ -147,7 +153,7 @@ def test_bad_levels_file(tmp_path):
     seed=st.integers(0, 2**31 - 1),
     index=st.integers(0, 10**6),
 )
-# A near tie in G_ref's greedy order: after the first target, the next two candidates are 4 mm apart.
+# Version 1's near tie in G_ref's greedy order (on fast-marching fields, two candidates 4 mm apart).
 @example(level="default", k=6, seed=761871, index=31840)
 def test_sampled_episodes_satisfy_every_constraint(level, k, seed, index):
     ep = E.sample_episode("test", level, k, seed, index)
@@ -235,11 +241,11 @@ def test_windowed_field_agrees_with_the_whole_grid():
     grid = load_grid("standard", 2003)
     cells = grid.navigable_cells()
     for c in cells[:: len(cells) // 5][:5]:
-        full = grid.geodesic_field(grid.to_world(c))
+        full = marching_field(grid, grid.to_world(c))
         win = E.windowed_field(grid, c, 6.0)
         inside = full <= 5.9
         assert np.all(np.isfinite(win[inside]))
-        np.testing.assert_allclose(win[inside], full[inside], atol=0.05)
+        np.testing.assert_allclose(win[inside], full[inside], atol=0.01)
         assert np.all(np.isinf(win[full > 6.1]))
 
 
@@ -253,16 +259,16 @@ TARGETS = np.array([[3.45, 3.15], [2.95, 4.95], [1.95, 4.95]])
 GOAL = np.array([5.05, 3.15])  # in the east room, straight through the door from target 0
 
 
+TINY = VisibilityGraph.from_plan(TinyGenerator()(0))
+
+
 def test_g_ref_by_hand_on_the_tiny_flat():
-    grid = load_grid("tiny", 0)
-    # container -> target 2 (1.0) -> target 1 (1.0, closer than target 0 at 1.868) -> target 0 -> goal.
+    # container -> target 2 (1.0) -> target 1 (1.0, closer than target 0 at 1.868) -> target 0 -> goal, all
+    # straight segments: exact.
     expected = 4.0 + 1.0 + 1.0 + math.hypot(0.5, 1.8) + 1.6
-    g_ref, order = E.compute_g_ref(grid, START, CONTAINER, TARGETS, GOAL)
-    assert order == (2, 1, 0)
-    assert g_ref == pytest.approx(expected, abs=0.03)
-    # Narrowed fields (a level) give the same answer.
-    narrowed, narrowed_order = E.compute_g_ref(grid, START, CONTAINER, TARGETS, GOAL, get_level("default"))
-    assert narrowed == pytest.approx(g_ref, abs=1e-4) and narrowed_order == order
+    ref = compute_reference(TINY, START, CONTAINER, TARGETS, GOAL)
+    assert ref.order == (2, 1, 0)
+    assert ref.g_ref == pytest.approx(expected, abs=1e-9)
 
 
 def _around_corner(p: np.ndarray, c: np.ndarray, r: float) -> float:
@@ -277,25 +283,23 @@ def _around_corner(p: np.ndarray, c: np.ndarray, r: float) -> float:
 
 
 def test_g_ref_goes_around_the_partition():
-    grid = load_grid("tiny", 0)
     # One target in the west room's south-east corner, the goal straight east of it behind the partition
     # (x in [3.95, 4.05], y in [0, 2.5]): the shortest path hugs the wall's end inflated by the agent
-    # radius: two arcs about (3.95, 2.5) and (4.05, 2.5) joined by 0.1 m over the top. On the grid a cell
-    # is free when its centre clears the box by more than 0.2 m, so the free space ends 0.2-0.3 m from the
-    # box: the geodesic lies between the paths for inflation radii 0.2 and 0.3.
+    # radius: two arcs about (3.95, 2.5) and (4.05, 2.5) joined by 0.1 m over the top.
     target = np.array([[3.55, 0.55]])
     goal = np.array([4.45, 0.55])
-    g_ref, order = E.compute_g_ref(grid, START, CONTAINER, target, goal)
-    over_wall = {r: 2 * _around_corner(target[0], np.array([3.95, 2.5]), r) + 0.1 for r in (0.2, 0.3)}
-    assert over_wall[0.2] == pytest.approx(4.6486, abs=1e-3)  # by hand: 2 (1.9805 + 0.2938) + 0.1
+    ref = compute_reference(TINY, START, CONTAINER, target, goal)
+    over_wall = 2 * _around_corner(target[0], np.array([3.95, 2.5]), 0.2) + 0.1
+    assert over_wall == pytest.approx(4.6486, abs=1e-3)  # by hand: 2 (1.9805 + 0.2938) + 0.1
     first_legs = 4.0 + math.hypot(*(target[0] - CONTAINER))
-    assert order == (0,)
-    assert first_legs + over_wall[0.2] <= g_ref <= first_legs + over_wall[0.3] + 0.05
+    assert ref.order == (0,)
+    assert first_legs + over_wall <= ref.g_ref <= first_legs + over_wall * (1 + arc_excess())
 
 
 def test_reference_waypoints_and_geodesic_path():
     grid = load_grid("tiny", 0)
-    g_ref, order = E.compute_g_ref(grid, START, CONTAINER, TARGETS, GOAL)
+    ref = compute_reference(TINY, START, CONTAINER, TARGETS, GOAL)
+    g_ref, order = ref.g_ref, ref.order
     ep = _tiny_episode(order, g_ref)
     way = E.reference_waypoints(ep)
     np.testing.assert_allclose(way, np.vstack([START, CONTAINER, TARGETS[[2, 1, 0]], GOAL]))
@@ -308,7 +312,7 @@ def test_reference_waypoints_and_geodesic_path():
         steps = np.hypot(*np.diff(path, axis=0).T)
         assert np.all(steps <= math.sqrt(2) * grid.cell_size + 1e-9)
         total += steps.sum()
-    # An 8-neighbour polyline is at most octile-long.
+    # An 8-neighbour polyline between cell centres is at most octile-long.
     assert g_ref - 0.05 <= total <= OCTILE * g_ref + 0.2
     # Around the wall: the path crosses the door.
     path = E.geodesic_path(grid, np.array([3.55, 0.55]), np.array([4.45, 0.55]))
@@ -335,6 +339,7 @@ def _tiny_episode(order, g_ref) -> E.Episode:
         container=CONTAINER,
         g_ref=g_ref,
         reference_order=order,
+        g_ref_r=g_ref,
     )
 
 
@@ -370,6 +375,7 @@ def _nearby_navigable(ep: E.Episode, p: np.ndarray, step: float) -> np.ndarray:
         (lambda ep: {"goal": np.array([-3.0, -3.0])}, "goal"),
         (lambda ep: {"container": ep.container + 0.02}, "container"),
         (lambda ep: {"g_ref": ep.g_ref + 0.5}, "g_ref"),
+        (lambda ep: {"g_ref_r": ep.g_ref_r - 0.01}, "g_ref_r"),
         (lambda ep: {"goal": ep.targets[0]}, "targets"),
     ],
 )

@@ -3,13 +3,15 @@
 A file is gzip-compressed JSON (UTF-8, no gzip time stamp or name, so the bytes are a pure function of
 the episodes) holding one object::
 
-    {"format": "longhot-episodes", "format_version": 1, "generator_version": "1",
+    {"format": "longhot-episodes", "format_version": 1, "generator_version": "2",
      "scene_generator_version": "1", "split": "test", "level": "default", "num_objects": 4,
      "seed": 0, "count": N, "episodes": [Episode.to_dict(), ...]}
 
 Loading parses JSON only (never code), rejects NaN/Infinity, checks every field's type and shape, and by
-default re-validates every episode against its scene (`episodes.validate_episode`), grouped by scene and
-optionally in several processes.
+default re-validates every episode against its scene (`episodes.validate_episode`, on exact geodesics),
+grouped by scene and optionally in several processes. A file of another generator version (version "1"
+measured distances on fast-marching fields and has no G_ref^R) is refused with the `longhot generate`
+command that makes its episodes afresh.
 """
 
 from __future__ import annotations
@@ -197,9 +199,14 @@ def _header(path: Path, doc: dict[str, Any]) -> DatasetMeta:
             f"{path}: header field 'format_version' {doc['format_version']} is not {FORMAT_VERSION}"
         )
     if doc["generator_version"] != EPISODE_GENERATOR_VERSION:
+        again = (
+            f"longhot generate --split {doc['split']} --level {doc['level']} --episodes {doc['count']} "
+            f"--objects {doc['num_objects']} --seed {doc['seed']} --out DIR"
+        )
         raise EpisodeError(
-            f"{path}: header field 'generator_version' {doc['generator_version']!r} is not this code's "
-            f"{EPISODE_GENERATOR_VERSION!r}"
+            f"{path}: episodes of generator version {doc['generator_version']!r}, not this code's "
+            f"{EPISODE_GENERATOR_VERSION!r} (version {EPISODE_GENERATOR_VERSION} measures every distance, "
+            f"G_ref and G_ref^R on exact geodesics); make them afresh with `{again}`"
         )
     if doc["scene_generator_version"] != GENERATOR_VERSION:
         raise EpisodeError(

@@ -7,12 +7,13 @@ An episode is sampled in a scene of its split as the paper does: first the goal,
 obj-dist-max from at least one other target), then the container and the agent's start within goal-range
 of the goal. Every position is the centre of a navigable cell and every constraint holds for the exact
 geodesic distances (`scenes.geodesics`). Each choice is uniform over the cells that satisfy the constraints
-so far: a candidate is drawn from a superset of them, the cells whose fast-marching distance
-(`scenes.marching`, on a window around the source narrow-banded to the distance a check needs,
-`windowed_field`, cached per scene by `GeodesicCache`) lies within `FIELD_SLACK` of the bounds, and kept if
-its exact distances satisfy them, else dropped and another drawn (the first kept is uniform over the cells
-that satisfy the exact constraints, as long as the superset holds them all). After `MAX_REJECTIONS` drops
-the placement is tried afresh with a new goal.
+so far: a candidate is drawn from a superset of them and kept if its exact distances satisfy them, else
+dropped and another drawn (the first kept is uniform over the cells that satisfy the exact constraints, as
+long as the superset holds them all). The superset for the goal range is the cells whose fast-marching
+distance from the goal (`scenes.marching`, on a window around the goal narrow-banded to the distance the
+check needs, `windowed_field`, cached per scene by `GeodesicCache`) lies within `FIELD_SLACK` of it; for a
+target's obj-dist-max, the cells within that straight distance of an earlier target (a geodesic is never
+shorter). After `MAX_REJECTIONS` drops the placement is tried afresh with a new goal.
 Objects are also kept apart in the plane: targets at least `TARGET_SEPARATION` from the goal and each
 other, the container at least `OBJECT_CLEARANCE` from the goal and the targets, and the start at least
 `OBJECT_CLEARANCE` from every object, so no two cylinders overlap and the agent never starts inside one.
@@ -68,7 +69,7 @@ SAMPLING_MARGIN = 0.001
 #: (the field runs 1.1 % short to 7 % long of the exact distance at worst, ``docs/geodesics.md``).
 FIELD_SLACK = (0.03, 0.10, 0.10)
 #: Candidates dropped (their exact distances fail a bound) before a placement is tried afresh.
-MAX_REJECTIONS = 32
+MAX_REJECTIONS = 64
 #: Goal draws per scene draw, and scene draws per episode, before giving up.
 MAX_PLACEMENT_TRIES = 20
 MAX_SCENE_DRAWS = 8
@@ -475,13 +476,10 @@ def _place(
     m = SAMPLING_MARGIN
     lo, hi = lvl.goal_range
     field_lo, field_hi = _superset(lo, hi)
-    pair_lo = _superset(lvl.obj_dist_min, lvl.obj_dist_min)[0]
-    pair_hi = _superset(lvl.obj_dist_max, lvl.obj_dist_max)[1]
     goal = cache.centres[int(rng.integers(len(cache.centres)))]
     dg = cache.at_cells(goal, field_hi)
     ring = np.flatnonzero((dg >= field_lo) & (dg <= field_hi))  # candidate cells for everything else
     pts = cache.centres[ring]
-    flat = cache.flat_cells[ring]
     sources = [graph.source(goal)]  # the goal, then each target placed
 
     def exact(c: int) -> np.ndarray:
@@ -497,6 +495,7 @@ def _place(
             return False
         return len(d) == 1 or bool(np.any(d[1:] <= lvl.obj_dist_max - m))
 
+    # A later target must lie within obj-dist-max of an earlier one, so within that straight distance.
     free = _far_from(pts, [goal], TARGET_SEPARATION)
     within = np.ones(len(ring), bool)
     for j in range(k):
@@ -504,10 +503,9 @@ def _place(
         if c is None:
             return None
         sources.append(graph.source(pts[c]))
-        if j < k - 1:
-            dt = cache.field(pts[c], pair_hi).ravel()[flat]
-            free &= (dt >= pair_lo) & _far_from(pts, [pts[c]], TARGET_SEPARATION)
-            within = within | (dt <= pair_hi) if j > 0 else dt <= pair_hi
+        free &= _far_from(pts, [pts[c]], TARGET_SEPARATION)
+        near = ~_far_from(pts, [pts[c]], lvl.obj_dist_max)
+        within = within | near if j > 0 else near
     targets = np.array([s.point for s in sources[1:]])
     cand = np.flatnonzero(_far_from(pts, [goal, *targets], OBJECT_CLEARANCE))
     c = _draw(rng, cand, lambda c: in_ring(float(sources[0].to(pts[c][None])[0])))

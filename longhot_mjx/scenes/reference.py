@@ -7,19 +7,22 @@ summing the geodesic distances between the objects' centres. *Tie rule*: the clo
 least distance; targets whose distances are within `TIE` (a micrometre) of the least count as tied, and
 the lowest index among them wins (so that rounding in the last bits of a distance never flips the order).
 
-G_ref^R (an addition, SPEC §6): PICKUP and DROP act within R (`REACH`, planar distance of centres) of an
-object, so an agent need not walk to the centres. G_ref^R is the length of the shortest route from the
-start that visits, in G_ref's order, a point within R of the container, of each target and of the goal:
-``min over x_k in A_k of sum_k d(x_{k-1}, x_k)``, ``A_k`` the free points within R of the k-th centre. It
-is a shortest path in a layered graph whose layer counts the regions visited so far, over the visibility
-graph's nodes, the start and `CIRCLE_POINTS` points on each region's circle:
+G_ref^R (an addition, SPEC §6): PICKUP and DROP act within R (`REACH`, planar distance of centres, so
+also through a wall) of an object, so an agent need not walk to the centres. G_ref^R is the length of the
+shortest route from the start that visits, in G_ref's order, a point within R of the container, of each
+target and of the goal: ``min over x_k in A_k of sum_k d(x_{k-1}, x_k)``, ``A_k`` the free points within R
+of the k-th centre. It is a shortest path (Dijkstra) in a layered graph whose layer counts the regions
+visited so far, over the visibility graph's nodes, the start, and points on each region's circle
+(`CIRCLE_POINTS` evenly spaced, and either side of every point where the circle meets an obstacle):
 
 - a segment that passes through the next regions in order moves up that many layers (exact);
-- a route that only touches a region's circle and turns there does so at one of its points (the spacing
-  ``2πR / CIRCLE_POINTS`` is 14.7 cm; the length is stationary at the true touching point, so the error is
-  second order in the offset, millimetres: measured in ``docs/geodesics.md``);
 - the last leg ends at the nearest point of the goal's disc: straight towards the goal from a node, or
-  where a segment first enters the disc (exact).
+  where a segment first enters the disc (exact);
+- a route that only touches a region's circle and turns there does so at a circle point; each such point
+  of the route found is then slid along its circle to its best place between its neighbours
+  (`_ReachRoute._refine`), which makes it exact for that route. What remains is the chance that the
+  spacing (19.6 cm) hides a better route of another shape: against 512 points per circle, 1.8 cm at most
+  and 1 mm on average over 100 default test episodes (``docs/geodesics.md``).
 
 Every route the graph holds is feasible, so G_ref^R is never below the true minimum over routes in this
 order (up to the visibility graph's own bound), and never above G_ref.
@@ -43,13 +46,15 @@ REACH = 1.5
 #: Distances within this (m) of the least count as a tie in G_ref's greedy order (lowest index wins).
 TIE = 1e-6
 #: Points per region circle where a G_ref^R route may touch a region and turn.
-CIRCLE_POINTS = 64
+CIRCLE_POINTS = 48
 #: The circle points lie this much (m) inside R, so that they are within R after rounding.
 _INSIDE = 1e-9
 #: Angle (rad) by which the points where a circle meets an obstacle are moved off it, into the free space.
 _NUDGE = 1e-7
 #: Regions a straight segment between two circle points may pass by (through their discs).
 _SKIP = 1
+#: Vertices closer than this (m) outside a region's circle get a circle point next to them.
+_NEAR = 0.5
 #: Angles tried at each zoom when a circle point of a route is moved to its best place.
 _REFINE_STEPS = 33
 
@@ -219,15 +224,19 @@ def _min_graph(rows: list, cols: list, weights: list, size: int) -> sp.csr_matri
     return sp.csr_matrix((np.maximum(w, 1e-12), (key // size, key % size)), (size, size))
 
 
-def _circle_meets_obstacles(centre: np.ndarray, radius: float, boxes: np.ndarray, r: float) -> np.ndarray:
-    """float ``(A,)``: angles where the circle ``(centre, radius)`` crosses a rounded rectangle's boundary.
+def _circle_meets_obstacles(
+    centres: np.ndarray, radius: float, boxes: np.ndarray, r: float
+) -> list[np.ndarray]:
+    """Per circle ``(centres[k], radius)``: float ``(A_k,)`` angles where it crosses a rounded rectangle's
+    boundary.
 
     ``box ⊕ disc(r)`` has four straight sides (r outside the box's) and four quarter circles of radius r
-    at the corners; both are intersected with the circle in closed form.
+    at the corners; both are intersected with the circles in closed form (arrays ``(n, B)``).
     """
-    cx, cy = centre
-    x0, y0, x1, y1 = boxes.T
-    pts = []
+    cx, cy = centres[:, 0, None], centres[:, 1, None]
+    x0, y0, x1, y1 = (boxes[None, :, i] for i in range(4))
+    pts, owner = [], []
+    k = np.broadcast_to(np.arange(len(centres))[:, None], (len(centres), len(boxes)))
     for fixed, lo, hi, horizontal in (
         (y1 + r, x0, x1, True),
         (y0 - r, x0, x1, True),
@@ -240,8 +249,10 @@ def _circle_meets_obstacles(centre: np.ndarray, radius: float, boxes: np.ndarray
         for sgn in (-1.0, 1.0):
             along = (cx if horizontal else cy) + sgn * h
             good = (h2 >= 0) & (along >= lo) & (along <= hi)
-            xy = np.stack([along, fixed] if horizontal else [fixed, along], axis=-1)
+            f = np.broadcast_to(fixed, good.shape)
+            xy = np.stack([along, f] if horizontal else [f, along], axis=-1)
             pts.append(xy[good])
+            owner.append(k[good])
     for kx, ky, sx, sy in ((x0, y0, -1, -1), (x1, y0, 1, -1), (x0, y1, -1, 1), (x1, y1, 1, 1)):
         ex, ey = kx - cx, ky - cy
         dist = np.hypot(ex, ey)
@@ -252,10 +263,12 @@ def _circle_meets_obstacles(centre: np.ndarray, radius: float, boxes: np.ndarray
         for sgn in (-1.0, 1.0):
             px = cx + (along * ex - sgn * h * ey) / safe
             py = cy + (along * ey + sgn * h * ex) / safe
-            quarter = (sx * (px - kx) >= 0) & (sy * (py - ky) >= 0)  # on this corner's arc
-            pts.append(np.stack([px, py], axis=-1)[ok & quarter])
-    xy = np.concatenate(pts)
-    return np.arctan2(xy[:, 1] - cy, xy[:, 0] - cx)
+            good = ok & (sx * (px - kx) >= 0) & (sy * (py - ky) >= 0)  # on this corner's arc
+            pts.append(np.stack([px, py], axis=-1)[good])
+            owner.append(k[good])
+    xy, owner = np.concatenate(pts), np.concatenate(owner)
+    ang = np.arctan2(xy[:, 1] - centres[owner, 1], xy[:, 0] - centres[owner, 0])
+    return [ang[owner == i] for i in range(len(centres))]
 
 
 def reach_route_length(
@@ -287,22 +300,30 @@ class _ReachRoute:
     Nodes: the visibility graph's vertices, the start (index ``nv``), then points on the circle of every
     region but the last: evenly spaced, and just either side of where the circle meets an obstacle (the
     region has a corner there, and a thin piece of a region may lie between two such points). A circle
-    point of region k is a node of layer k + 1 only: it is where that region is touched. A layered node
-    is ``layer * nodes + node``; the nodes of layer n lead to the sink at no cost.
+    point of region k is a node of one layer only, k + 1 plus the number of the next regions that hold it
+    too: it is where region k is touched. A layered node is ``layer * nodes + node``; the nodes of layer
+    n lead to the sink at no cost.
     """
 
     def __init__(self, graph: VisibilityGraph, start, centres, reach, circle_points, layer0):
         self.graph, self.centres, self.reach, self.layer0 = graph, centres, reach, layer0
-        self.n = n = len(centres)
+        self.n = len(centres)
         self.rad = reach - _INSIDE
         self.spacing = 2 * math.pi / circle_points
         even = self.spacing * np.arange(circle_points)
         ang, region = [], []
-        for k in range(n - 1):
-            meet = _circle_meets_obstacles(centres[k], self.rad, graph.boxes, graph.radius)
-            ang.append(np.concatenate([even, meet - _NUDGE, meet + _NUDGE]))
+        meets = _circle_meets_obstacles(centres[:-1], self.rad, graph.boxes, graph.radius)
+        for k, meet in enumerate(meets):
+            # Where a vertex just outside the circle is nearest to it: a route bending there touches the
+            # region close by, and the even spacing would be coarse next to it.
+            rel = graph.vertices - centres[k]
+            gap = np.hypot(*rel.T)
+            near = (gap > reach) & (gap < reach + _NEAR)
+            close = np.arctan2(rel[near, 1], rel[near, 0])
+            ang.append(np.concatenate([even, meet - _NUDGE, meet + _NUDGE, close]))
             region.append(np.full(len(ang[-1]), k))
-        ang, region = np.concatenate(ang), np.concatenate(region)
+        ang = np.concatenate(ang) if ang else np.zeros(0)
+        region = np.concatenate(region) if region else np.zeros(0, int)
         circ = centres[region] + self.rad * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
         keep = graph.free_mask(circ)
         self.nv = nv = graph.num_vertices
@@ -310,7 +331,10 @@ class _ReachRoute:
         self.nodes = len(self.pos)
         self.angle = np.concatenate([np.zeros(nv + 1), ang[keep]])
         self.region = np.concatenate([np.full(nv + 1, -1), region[keep]])
-        self.node_layer = np.where(self.region >= 0, self.region + 1, -1)
+        # The layer of a circle point: its region and every later one that holds it, consecutively.
+        self.node_layer = np.full(self.nodes, -1)
+        here = self.pos[nv + 1 :]
+        self.node_layer[nv + 1 :] = _advance(*_disc_intervals(here, here, centres, reach), region[keep])[0]
         self.normal = np.where(
             (self.region >= 0)[:, None], self.pos - centres[np.maximum(self.region, 0)], 0.0
         )
@@ -396,53 +420,65 @@ class _ReachRoute:
 
     def _steps(self, a: np.ndarray, m: np.ndarray, b: np.ndarray, m_b: np.ndarray) -> np.ndarray:
         """float ``(E,)`` costs of steps from points `a` at layers `m` to points `b` that must reach layers
-        `m_b` (``inf`` where a step is not free or reaches another layer)."""
+        `m_b` (``inf`` where a step is not free or reaches another layer); where `m_b` is -1 the step is
+        the straight last leg from `a` to the goal's disc instead (`b` is ignored)."""
+        last = m_b < 0
+        goal = self.centres[-1]
+        gap = np.hypot(*(a - goal).T)
+        foot = goal + (a - goal) * (self.reach / np.where(gap > 0, gap, 1.0))[:, None]
+        b = np.where(last[:, None], foot, b)
         t_in, t_out = _disc_intervals(a, b, self.centres, self.reach)
         new, tau = _advance(t_in, t_out, m)
         cost = np.where(new == self.n, tau, 1.0) * np.hypot(*(b - a).T)
-        ok = (new == m_b) & ~segments_blocked(a, b, self.graph.boxes, self.graph.radius)
-        return np.where(ok, cost, np.inf)
+        ok = np.where(last, gap > self.reach, new == m_b)
+        ok &= ~segments_blocked(a, b, self.graph.boxes, self.graph.radius)
+        return np.where(ok, np.where(last, gap - self.reach, cost), np.inf)
 
     def _refine(self, route: list[tuple[int, int]]) -> float:
         """Slide each circle point of the route along its circle to its best place between its neighbours.
 
         The route's length is stationary at a true touching point, so the circle points' spacing costs a
         second-order error, except where a neighbour lies close to the circle; zooming in three times on
-        `_REFINE_STEPS` angles, twice over the route, removes it. Points two apart move together (their
-        neighbours stay put). Every step stays free, so the route stays feasible.
+        `_REFINE_STEPS` angles removes it. Circle points next to each other on the route take turns; the
+        others move at once, their neighbours staying put. Every step stays free, so the route
+        stays feasible.
         """
         pts = np.array([self.pos[node] for _, node in route])
         lay = np.array([m for m, _ in route])
-        radial = lay[-1] == self.n - 1  # the last leg goes straight to the goal's disc
+        # The layer each step must reach; -1 marks the straight last leg to the goal's disc.
+        to = np.append(lay[1:], -1) if lay[-1] == self.n - 1 else lay[1:]
         bounce = np.array([i for i, (_, node) in enumerate(route) if self.region[node] >= 0], int)
         angle = self.angle[[route[i][1] for i in bounce]]
         region = self.region[[route[i][1] for i in bounce]]
+        adjacent = bool(np.any(np.diff(bounce) == 1))
+        groups = [bounce % 2 == 0, bounce % 2 == 1] if adjacent else [np.ones(len(bounce), bool)]
         s = _REFINE_STEPS + 1  # candidates per point: the grid, then where it is now
-        for _ in range(2):
-            for parity in (0, 1):
-                sel = np.flatnonzero(bounce % 2 == parity)
-                if len(sel) == 0:
-                    continue
-                idx, width = bounce[sel], self.spacing
-                for _ in range(3):
-                    phi = angle[sel, None] + np.linspace(-width, width, _REFINE_STEPS)[None]
-                    cand = self.centres[region[sel], None] + self.rad * np.stack(
-                        [np.cos(phi), np.sin(phi)], -1
-                    )
-                    cand = np.concatenate([cand, pts[idx, None]], axis=1).reshape(-1, 2)
-                    i = np.repeat(idx, s)
-                    cost = self._steps(pts[i - 1], lay[i - 1], cand, lay[i])
-                    inner = i + 1 < len(pts)
-                    out = np.full(len(i), np.inf)
-                    j = i[inner] + 1
-                    out[inner] = self._steps(cand[inner], lay[i[inner]], pts[j], lay[j])
-                    if radial:
-                        out[~inner] = self._radial(cand[~inner])
-                    cost = np.where(self.graph.free_mask(cand), cost + out, np.inf).reshape(len(idx), s)
-                    best = np.argmin(cost, axis=1)
-                    moved = (best < s - 1) & (cost[np.arange(len(idx)), best] < cost[:, -1])
-                    pts[idx[moved]] = cand.reshape(len(idx), s, 2)[moved, best[moved]]
-                    angle[sel[moved]] = phi[moved, best[moved]]
-                    width *= 4 / _REFINE_STEPS
-        total = float(self._steps(pts[:-1], lay[:-1], pts[1:], lay[1:]).sum())
-        return total + (float(self._radial(pts[-1:])[0]) if radial else 0.0)
+        for group in groups:
+            sel = np.flatnonzero(group)
+            if len(sel) == 0:
+                continue
+            idx, width = bounce[sel], self.spacing
+            for _ in range(3):
+                phi = angle[sel, None] + np.linspace(-width, width, _REFINE_STEPS)[None]
+                ring = self.rad * np.stack([np.cos(phi), np.sin(phi)], -1)
+                cand = np.concatenate([self.centres[region[sel], None] + ring, pts[idx, None]], axis=1)
+                cand = cand.reshape(-1, 2)
+                i = np.repeat(idx, s)
+                # Into each candidate from the point before, and out of it to the next (or the goal's disc).
+                has_next = i < len(to)
+                j = i[has_next]
+                a = np.concatenate([pts[i - 1], cand[has_next]])
+                b = np.concatenate([cand, pts[np.minimum(j + 1, len(pts) - 1)]])
+                m = np.concatenate([lay[i - 1], lay[j]])
+                m_b = np.concatenate([lay[i], to[j]])
+                steps = self._steps(a, m, b, m_b)
+                cost = steps[: len(i)].copy()
+                cost[has_next] += steps[len(i) :]
+                cost = np.where(self.graph.free_mask(cand), cost, np.inf).reshape(len(idx), s)
+                best = np.argmin(cost, axis=1)
+                moved = (best < s - 1) & (cost[np.arange(len(idx)), best] < cost[:, -1])
+                pts[idx[moved]] = cand.reshape(len(idx), s, 2)[moved, best[moved]]
+                angle[sel[moved]] = phi[moved, best[moved]]
+                width *= 4 / _REFINE_STEPS
+        ends = np.minimum(np.arange(1, len(to) + 1), len(pts) - 1)
+        return float(self._steps(pts[: len(to)], lay[: len(to)], pts[ends], to).sum())
