@@ -11,6 +11,7 @@ import pytest
 from longhot_mjx.errors import EpisodeError
 from longhot_mjx.scenes import dataset as D
 from longhot_mjx.scenes.episodes import sample_episodes
+from longhot_mjx.scenes.marching import marching_field
 from longhot_mjx.scenes.splits import load_grid
 
 
@@ -136,7 +137,7 @@ def test_malformed_episode_fields(saved, edit, match):
         (lambda d: d.update(count="4"), "header field 'count' must be int"),
         (lambda d: d.update(extra=1), "header field 'extra' is not a dataset field"),
         (lambda d: d.update(format_version=2), "header field 'format_version'"),
-        (lambda d: d.update(generator_version="0"), "header field 'generator_version'"),
+        (lambda d: d.update(generator_version="0"), "episodes of generator version '0', not this code's"),
         (lambda d: d.update(count=5), "header count 5 but 4 episodes"),
         (lambda d: d.update(level="hard"), r"episode index 0 \(test-default-k4-s5-000000\): field 'level'"),
         (lambda d: d["episodes"].__setitem__(3, d["episodes"][0]), "episode index 3: field 'episode_id'"),
@@ -171,7 +172,7 @@ def test_target_out_of_range(saved):
 def test_target_beyond_goal_range(saved, episodes):
     ep = episodes[0]
     grid = load_grid(ep.scene_family, ep.scene_seed)
-    field = grid.geodesic_field(ep.goal)
+    field = marching_field(grid, ep.goal)
     far = grid.to_world(next(c for c in grid.navigable_cells() if field[c[0], c[1]] > 16.0))
     eid = _violate(saved, 0, lambda e: e["targets"].__setitem__(3, [round(v, 3) for v in far]))
     with pytest.raises(EpisodeError, match=rf"episode {eid}: field 'targets\[3\]'.*to the goal .* outside"):
@@ -190,6 +191,27 @@ def test_violated_obj_dist(saved, episodes):
     )
     eid = _violate(saved, 3, lambda e: e["targets"].__setitem__(2, moved))
     with pytest.raises(EpisodeError, match=rf"episode index 3: episode {eid}: field 'targets\[2\]'"):
+        D.load_dataset(saved)
+
+
+def test_a_version_1_file_says_how_to_make_it_again(saved):
+    doc = _doc(saved)
+    doc["generator_version"] = "1"
+    for ep in doc["episodes"]:
+        ep["generator_version"] = "1"
+        del ep["g_ref_r"]
+    _write_doc(saved, doc)
+    with pytest.raises(
+        EpisodeError,
+        match=r"generator version '1'.*exact geodesics.*`longhot generate --split test --level default "
+        r"--episodes 4 --objects 4 --seed 5 --out DIR`",
+    ):
+        D.load_dataset(saved, validate=False)
+
+
+def test_wrong_g_ref_r(saved):
+    eid = _violate(saved, 1, lambda e: e.update(g_ref_r=round(e["g_ref_r"] - 0.05, 3)))
+    with pytest.raises(EpisodeError, match=rf"episode index 1: episode {eid}: field 'g_ref_r': stored"):
         D.load_dataset(saved)
 
 

@@ -2,25 +2,47 @@
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from envkit import run_actions, tiny_env
 from longhot_mjx.env.config import DROP, FORWARD, PICKUP, TURN_LEFT
-from longhot_mjx.env.metrics import aggregate, mean_ci95
+from longhot_mjx.env.metrics import aggregate, efficiency, mean_ci95
 
 
 def test_success_spl_and_energy_of_a_short_delivery():
     # Two targets beside the goal; G_ref = 1.0. Walk 0.5 m, pick both, drop at the goal: success, SPL = 1.
     env = tiny_env(
-        episode=dict(start_position=[5.5, 1.2], goal=[6.5, 2.0], targets=[[6.0, 1.2], [6.3, 1.6]], g_ref=1.0)
+        episode=dict(
+            start_position=[5.5, 1.2],
+            goal=[6.5, 2.0],
+            targets=[[6.0, 1.2], [6.3, 1.6]],
+            g_ref=1.0,
+            g_ref_r=0.3,
+        )
     )
     s = run_actions(env, [FORWARD, FORWARD, PICKUP, PICKUP, DROP])[-1]
     m = {k: float(v) for k, v in s.metrics.items()}
     assert m["success"] == 1.0 and m["progress"] == 1.0 and m["picked"] == 1.0
     assert m["g_pl"] == pytest.approx(0.5)
     assert m["spl"] == pytest.approx(1.0)  # min(G_ref / G_pl, 1) = min(2, 1)
+    assert m["spl_r"] == m["ppl_r"] == pytest.approx(0.6)  # against G_ref^R: 0.3 / 0.5
     assert m["energy"] == pytest.approx(0.0)
+
+
+def test_a_delivery_without_moving_has_efficiency_one():
+    # Everything within reach of the start: pick both targets and drop at the goal without a step. The
+    # factor is min(G_ref / 0, 1) = 1, so SPL = PPL = SPL-R = 1.
+    env = tiny_env(
+        episode=dict(start_position=[6.0, 1.6], goal=[6.5, 2.0], targets=[[6.0, 1.2], [6.3, 1.6]], g_ref=1.0)
+    )
+    s = run_actions(env, [PICKUP, PICKUP, DROP])[-1]
+    m = {k: float(v) for k, v in s.metrics.items()}
+    assert m["success"] == 1.0 and m["g_pl"] == 0.0
+    assert m["spl"] == m["ppl"] == m["spl_r"] == m["ppl_r"] == 1.0
+    assert float(efficiency(jnp.float32(2.0), jnp.float32(0.0))) == 1.0
+    assert float(efficiency(jnp.float32(2.0), jnp.float32(4.0))) == 0.5
 
 
 def test_ppl_picked_and_energy_of_a_partial_episode():

@@ -22,11 +22,18 @@ def doc(method, success):
 def test_table_rows_and_provenance():
     text = markdown_table([doc("nomap", 0.4), doc("scripted", 1.0)], labels=["NoMap", "Scripted"])
     lines = text.splitlines()
-    assert lines[0].startswith("| | Method | N | Success | Progress | SPL | PPL | Energy | %Picked |")
+    assert lines[0] == (
+        "| | Method | N | Success | Progress | SPL | PPL | Energy | %Picked | SPL-R | PPL-R | Episodes |"
+    )
+    # A document from before SPL-R and the dataset version: dashes, and version 1.
     assert lines[2] == (
         "| 1 | NoMap | 10 | 40.0 [20.0, 60.0] | 40.0 [20.0, 60.0] | 40.0 [20.0, 60.0] | 40.0 [20.0, 60.0] "
-        "| 0.25 [0.20, 0.30] | 40.0 [20.0, 60.0] |"
+        "| 0.25 [0.20, 0.30] | 40.0 [20.0, 60.0] | — | — | v1 |"
     )
+    new = doc("scripted", 1.0)
+    new["spl_r"] = new["ppl_r"] = {"mean": 0.8, "ci95": [0.75, 0.85]}
+    new["source"] = {"dataset_version": "2"}
+    assert markdown_table([new]).splitlines()[2].endswith("| 80.0 [75.0, 85.0] | 80.0 [75.0, 85.0] | v2 |")
     assert "2. `longhot evaluate --method scripted --out x` — commit abc1234, CPU: test, 12 s" in text
     with pytest.raises(ValueError, match="one label"):
         markdown_table([doc("a", 0.1)], labels=[])
