@@ -28,7 +28,7 @@ from longhot_mjx.scenes.splits import SPLITS, load_grid, load_plan
 #: of the episodes. A deliberate change of the scenes (which bumps floorplan.GENERATOR_VERSION, recorded in
 #: every dataset header) or of the sampler or of the reference routes (bump EPISODE_GENERATOR_VERSION)
 #: re-pins it.
-PINNED_DIGEST = "d9ea54035ecaf1d8eb7f8ad8e39f628b48022d4d292333c732b2c05df3c21780"
+PINNED_DIGEST = "c393fbc0db1c149abe55fa47a87896c0add03fedfe3301ad22d50f21d9353b19"
 #: Dijkstra on the 8-connected grid overestimates a straight distance by up to 1/cos(22.5°) ≈ 8.24%.
 OCTILE = 1.0824
 #: Relative slack between the distances of two visibility graphs (32- and 64-gons): both are within

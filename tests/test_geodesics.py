@@ -175,3 +175,22 @@ def test_tiny_flat_distances_through_the_door():
     np.testing.assert_allclose(src.to(np.array([b, [2.0, 2.0]])), [d, 1.0], rtol=1e-12)
     with pytest.raises(ValueError, match="closer than the agent radius"):
         g.source(np.array([4.0, 1.0]))  # inside the partition
+
+
+@pytest.mark.parametrize(
+    "box, a",
+    [
+        ([7.55, 5.25, 7.65, 7.1], [7.85, 6.05]),  # a wall piece of a test scene, the point on its side
+        ([0.0, 0.0, 1.0, 1.0], [1.2, 0.5]),
+        ([2.35, 1.15, 3.45, 2.05], [3.65, 1.75]),
+    ],
+)
+def test_a_point_on_an_inflated_side_gets_round_the_corner(box, a):
+    """From a point exactly r from a box's side (a navigable cell centre can be), along the side and round
+    its corner: the segment along the side must not be lost to rounding in the tangent test."""
+    box, a = np.asarray(box), np.asarray(a, float)
+    g = VisibilityGraph(box[None])
+    assert clearance(a, g.boxes) == pytest.approx(R, abs=1e-12)
+    b = np.array([box[2] - 1.0, box[1] - 1.2])  # below-left of the lower-right corner
+    truth = around_corners(a, b, [box[[2, 1]]], turn=-1)
+    assert 0 <= _check(g, a, b, truth) <= arc_excess()

@@ -177,9 +177,14 @@ def _tangent(direction: np.ndarray, v: np.ndarray, prev: np.ndarray, nxt: np.nda
     """bool: a line along `direction` through polygon vertex `v` has both polygon neighbours on one side.
 
     Only such lines can carry a shortest path past `v` (it bends around the polygon there, or grazes it).
+    A neighbour within rounding of the line (a segment along a polygon side) counts as on either side, so
+    that rounding never drops such a segment.
     """
-    s1 = _cross(direction, prev - v)
-    s2 = _cross(direction, nxt - v)
+    e1, e2 = prev - v, nxt - v
+    s1, s2 = _cross(direction, e1), _cross(direction, e2)
+    size = np.hypot(direction[..., 0], direction[..., 1])
+    s1 = np.where(np.abs(s1) <= 1e-9 * size * np.hypot(e1[..., 0], e1[..., 1]), 0.0, s1)
+    s2 = np.where(np.abs(s2) <= 1e-9 * size * np.hypot(e2[..., 0], e2[..., 1]), 0.0, s2)
     return s1 * s2 >= 0.0
 
 
@@ -302,13 +307,14 @@ class VisibilityGraph:
         return pts
 
     def visible(
-        self, points: np.ndarray, facing: np.ndarray | None = None
+        self, points: np.ndarray, facing: np.ndarray | None = None, slack: float = 0.0
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The nodes each point sees along a segment tangent to the node's polygon.
 
         Args:
           points: float ``(M, 2)``.
-          facing: optional float ``(M, 2)``: only nodes v with ``(v - p) . facing >= 0`` count.
+          facing: optional float ``(M, 2)`` unit vectors: only nodes v with ``(v - p) . facing`` at least
+            ``-slack |v - p|`` count (within the angle ``asin(slack)`` of the half-plane they face).
         Returns:
           (point index int64 ``(E,)``, node index int64 ``(E,)``, length float64 ``(E,)``).
         """
@@ -320,7 +326,8 @@ class VisibilityGraph:
             d = v[None] - pts[p0 : p0 + step, None]
             ok = _tangent(d, v[None], self.prev[None], self.next[None])
             if facing is not None:
-                ok &= np.einsum("pvk,pk->pv", d, facing[p0 : p0 + step]) >= 0
+                along = np.einsum("pvk,pk->pv", d, facing[p0 : p0 + step])
+                ok &= along >= -slack * np.hypot(d[..., 0], d[..., 1])
             i, j = np.nonzero(ok)
             pi.append(i + p0)
             vi.append(j)

@@ -51,10 +51,10 @@ CIRCLE_POINTS = 48
 _INSIDE = 1e-9
 #: Angle (rad) by which the points where a circle meets an obstacle are moved off it, into the free space.
 _NUDGE = 1e-7
-#: Regions a straight segment between two circle points may pass by (through their discs).
-_SKIP = 1
 #: Vertices closer than this (m) outside a region's circle get a circle point next to them.
 _NEAR = 0.5
+#: A segment may reach or leave a circle point up to this many spacings (as angles) inside the tangent.
+_FACING_SPACINGS = 2.0
 #: Angles tried at each zoom when a circle point of a route is moved to its best place.
 _REFINE_STEPS = 33
 
@@ -335,30 +335,33 @@ class _ReachRoute:
         self.node_layer = np.full(self.nodes, -1)
         here = self.pos[nv + 1 :]
         self.node_layer[nv + 1 :] = _advance(*_disc_intervals(here, here, centres, reach), region[keep])[0]
+        # Unit outward normals at circle points (0 elsewhere), and how far a segment may turn in past them.
         self.normal = np.where(
-            (self.region >= 0)[:, None], self.pos - centres[np.maximum(self.region, 0)], 0.0
+            (self.region >= 0)[:, None], (self.pos - centres[np.maximum(self.region, 0)]) / self.rad, 0.0
         )
+        self.slack = math.sin(_FACING_SPACINGS * self.spacing)
 
     def _facing(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """A route touches a circle from outside: segments leave and reach circle points outwards."""
+        """A route touches a circle from outside: segments leave and reach circle points outwards, or
+        within `_FACING_SPACINGS` circle spacings of the tangent there (a route that only grazes a region
+        touches it between two circle points, and gets there through the nearer one)."""
         d = self.pos[b] - self.pos[a]
-        return (np.einsum("ek,ek->e", d, self.normal[a]) >= 0) & (
-            np.einsum("ek,ek->e", d, self.normal[b]) <= 0
+        tol = self.slack * np.hypot(d[:, 0], d[:, 1])
+        return (np.einsum("ek,ek->e", d, self.normal[a]) >= -tol) & (
+            np.einsum("ek,ek->e", d, self.normal[b]) <= tol
         )
 
     def _segments(self) -> tuple[np.ndarray, np.ndarray]:
         """Directed segments (from, to): vertex-vertex edges; the start and the circle points to the
-        vertices they see (and back, for circle points); the start to the circle points of the first region
-        not yet visited and the one after; circle points to those of the next two regions. Only free
-        segments that face the circles they touch (a straight way through more regions is found through
-        points of their circles, slid onto that line by `_refine`)."""
+        vertices they see (and back, for circle points); the start to the circle points of the regions not
+        yet visited; circle points to those of later regions. Only free segments that face the circles they
+        touch (`_facing`)."""
         g, nv, pos, reg = self.graph, self.nv, self.pos, self.region
-        pi, vi, _ = g.visible(pos[nv:], self.normal[nv:])
+        pi, vi, _ = g.visible(pos[nv:], self.normal[nv:], self.slack)
         pi = pi + nv
         c_nodes = np.arange(nv + 1, self.nodes)
-        gap = reg[c_nodes][None, :] - reg[c_nodes][:, None]
-        ci, cj = np.nonzero((gap >= 1) & (gap <= _SKIP + 1))
-        first = c_nodes[(reg[c_nodes] >= self.layer0) & (reg[c_nodes] <= self.layer0 + _SKIP)]
+        ci, cj = np.nonzero(reg[c_nodes][:, None] < reg[c_nodes][None, :])
+        first = c_nodes[reg[c_nodes] >= self.layer0]
         xa = np.concatenate([np.full(len(first), nv), c_nodes[ci]])
         xb = np.concatenate([first, c_nodes[cj]])
         ok = self._facing(xa, xb)
