@@ -18,7 +18,8 @@ container, targets, goal) it compares:
 - G_ref^R against 512 points per circle instead of 48.
 
 Prints the distributions (min, p1, p5, median, p95, p99, max) and appends one JSON line with them, the
-machine and the commit to `--out`.
+machine and the commit to `--out`. With `--pool-memory` it measures instead the episode pool's bytes per
+episode (16 default test episodes of seed 0, K = 4, padded to their largest grid).
 """
 
 from __future__ import annotations
@@ -87,6 +88,27 @@ def g_ref_of(d: np.ndarray, k: int) -> tuple[float, tuple[int, ...]]:
     return float(sum(d[a, b] for a, b in zip(stops[:-1], stops[1:], strict=True))), order
 
 
+def pool_memory(out: str) -> int:
+    """Bytes per episode of a pool of 16 default test episodes (fields, grids, boxes: every array)."""
+    import jax
+
+    from longhot_mjx.env.pool import build_pool
+
+    pool = build_pool(sample_episodes("test", "default", 16, 4, 0))
+    size = sum(np.asarray(x).nbytes for x in jax.tree.leaves(pool))
+    result = {
+        "pool_bytes_per_episode": size // pool.size,
+        "grid": list(pool.goal_field.shape[1:]),
+        "episodes": pool.size,
+        "cpu": provenance.cpu_model(),
+        "commit": provenance.commit(),
+    }
+    print(result)
+    with open(out, "a", encoding="utf-8") as f:
+        f.write(json.dumps(result, sort_keys=True) + "\n")
+    return 0
+
+
 def summary(values) -> dict:
     v = np.asarray(values, np.float64)
     return {"n": int(len(v)), **{f"p{p}": round(float(np.percentile(v, p)), 5) for p in PERCENTILES}}
@@ -96,7 +118,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True, help="JSON-lines file to append the results to")
     parser.add_argument("--per-set", type=int, default=50, help="episodes of each of the four sets")
+    parser.add_argument("--pool-memory", action="store_true", help="only the pool's bytes per episode")
     args = parser.parse_args(argv)
+    if args.pool_memory:
+        return pool_memory(args.out)
     t0 = time.perf_counter()
     rows = {"field_new": [], "field_old": [], "exact_feasible": [], "g_ref_new": [], "g_ref_old": []}
     rows["g_ref_r_48_vs_512"] = []
