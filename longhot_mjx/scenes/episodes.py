@@ -66,7 +66,7 @@ TARGET_SEPARATION = 2 * OBJECT_RADIUS + 0.1
 SAMPLING_MARGIN = 0.001
 #: (relative below, relative above, absolute) slack of the fast-marching superset of candidate cells: a
 #: cell is drawn if its field value is within ``[lo (1 - a) - c, hi (1 + b) + c]`` of a bound ``[lo, hi]``
-#: (the field runs 1.1 % short to 7 % long of the exact distance at worst, ``docs/geodesics.md``).
+#: (on the held-out check the field runs at most 1.3 % short and 3.6 % long, ``docs/geodesics.md``).
 FIELD_SLACK = (0.03, 0.10, 0.10)
 #: Candidates dropped (their exact distances fail a bound) before a placement is tried afresh.
 MAX_REJECTIONS = 64
