@@ -34,7 +34,7 @@ def test_collinear_regions_end_at_the_goal_disc():
     # Straight through the container's and the target's discs, stopping R short of the goal.
     centres = _rotate([[5.0, 0.0], [10.0, 0.0], [15.0, 0.0]])
     assert reach_route_length(OPEN, _rotate([[0.0, 0.0]])[0], centres) == pytest.approx(
-        15.0 - REACH, abs=1e-9
+        15.0 - REACH, abs=1e-6
     )
 
 

@@ -173,19 +173,27 @@ def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
 
 
-def _tangent(direction: np.ndarray, v: np.ndarray, prev: np.ndarray, nxt: np.ndarray) -> np.ndarray:
+def _tangent(
+    direction: np.ndarray,
+    v: np.ndarray,
+    prev: np.ndarray,
+    nxt: np.ndarray,
+    size_prev: np.ndarray | None = None,
+    size_next: np.ndarray | None = None,
+) -> np.ndarray:
     """bool: a line along `direction` through polygon vertex `v` has both polygon neighbours on one side.
 
     Only such lines can carry a shortest path past `v` (it bends around the polygon there, or grazes it).
     A neighbour within rounding of the line (a segment along a polygon side) counts as on either side, so
-    that rounding never drops such a segment.
+    that rounding never drops such a segment. `size_prev`, `size_next`: the lengths of ``prev - v`` and
+    ``nxt - v`` when known.
     """
     e1, e2 = prev - v, nxt - v
     s1, s2 = _cross(direction, e1), _cross(direction, e2)
-    size = np.hypot(direction[..., 0], direction[..., 1])
-    s1 = np.where(np.abs(s1) <= 1e-9 * size * np.hypot(e1[..., 0], e1[..., 1]), 0.0, s1)
-    s2 = np.where(np.abs(s2) <= 1e-9 * size * np.hypot(e2[..., 0], e2[..., 1]), 0.0, s2)
-    return s1 * s2 >= 0.0
+    n1 = np.hypot(e1[..., 0], e1[..., 1]) if size_prev is None else size_prev
+    n2 = np.hypot(e2[..., 0], e2[..., 1]) if size_next is None else size_next
+    eps = 1e-9 * np.hypot(direction[..., 0], direction[..., 1])
+    return (s1 * s2 >= 0.0) | (np.abs(s1) <= eps * n1) | (np.abs(s2) <= eps * n2)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -229,6 +237,8 @@ class VisibilityGraph:
             x0, y0, x1, y1 = extent
             keep &= (verts[:, 0] > x0) & (verts[:, 0] < x1) & (verts[:, 1] > y0) & (verts[:, 1] < y1)
         self.vertices, self.prev, self.next = verts[keep], prev[keep], nxt[keep]
+        self._size_prev = np.hypot(*(self.prev - self.vertices).T)
+        self._size_next = np.hypot(*(self.next - self.vertices).T)
         self.graph = self._edges()
         coo = self.graph.tocoo()
         self._rows, self._cols, self._weights = coo.row, coo.col, coo.data
@@ -324,7 +334,7 @@ class VisibilityGraph:
         step = max(1, _CHUNK // max(len(v), 1))
         for p0 in range(0, len(pts), step):
             d = v[None] - pts[p0 : p0 + step, None]
-            ok = _tangent(d, v[None], self.prev[None], self.next[None])
+            ok = _tangent(d, v[None], self.prev[None], self.next[None], self._size_prev, self._size_next)
             if facing is not None:
                 along = np.einsum("pvk,pk->pv", d, facing[p0 : p0 + step])
                 ok &= along >= -slack * np.hypot(d[..., 0], d[..., 1])

@@ -46,7 +46,7 @@ REACH = 1.5
 #: Distances within this (m) of the least count as a tie in G_ref's greedy order (lowest index wins).
 TIE = 1e-6
 #: Points per region circle where a G_ref^R route may touch a region and turn.
-CIRCLE_POINTS = 48
+CIRCLE_POINTS = 32
 #: The circle points lie this much (m) inside R, so that they are within R after rounding.
 _INSIDE = 1e-9
 #: Angle (rad) by which the points where a circle meets an obstacle are moved off it, into the free space.
