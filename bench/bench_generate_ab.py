@@ -7,7 +7,8 @@ Each round runs ``longhot generate --split test --level default --episodes N --w
 writing and validating the file) with the baseline's code, then with this tree's, each in a fresh process
 with PYTHONPATH pointing at its tree and the output in a temporary folder, so that both meet the same load
 of the machine. Prints each run's wall time as the command reports it (sampling + validation) and the
-ratio of the sums, and appends one JSON line per run to `--out`.
+ratio of the sums, and the same for CPU seconds (the command's and its workers'), and appends one JSON line
+per run to `--out`.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import argparse
 import json
 import os
 import re
+import resource
 import subprocess
 import sys
 import tempfile
@@ -34,9 +36,11 @@ def run_once(tree: Path, episodes: int, workers: int) -> dict:
         cmd = [sys.executable, "-m", "longhot_mjx.cli", "generate", "--split", "test", "--level", "default"]
         cmd += ["--episodes", str(episodes), "--workers", str(workers), "--out", out, "--no-progress"]
         load = os.getloadavg()[0]
+        c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         text = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True, check=True).stdout
         wall = time.perf_counter() - t0
+        c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     m = re.search(r"sampling ([\d.]+) s, validation ([\d.]+) s, total ([\d.]+) s", text)
     if not m:
         raise RuntimeError(f"unexpected output of {cmd}: {text!r}")
@@ -45,6 +49,8 @@ def run_once(tree: Path, episodes: int, workers: int) -> dict:
         "validation_s": float(m[2]),
         "total_s": float(m[3]),
         "process_s": round(wall, 2),
+        # CPU seconds of the command and its worker processes (less sensitive than wall time to other load).
+        "cpu_s": round(c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime, 1),
         "load_avg_1min_before": round(load, 2),
     }
 
@@ -61,18 +67,21 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bench_generate_ab: error: {args.baseline} holds no longhot_mjx checkout", file=sys.stderr)
         return 2
     sums = {"baseline": 0.0, "this": 0.0}
+    cpu = {"baseline": 0.0, "this": 0.0}
     machine = {"cpu": provenance.cpu_model(), "commit": provenance.commit()}
     for r in range(args.rounds):
         for name, tree in (("baseline", args.baseline.resolve()), ("this", HERE)):
             row = {"round": r, "code": name}
             row.update(run_once(tree, args.episodes, args.workers), episodes=args.episodes, **machine)
             sums[name] += row["total_s"]
+            cpu[name] += row["cpu_s"]
             print(json.dumps(row, sort_keys=True))
             with open(args.out, "a", encoding="utf-8") as f:
                 f.write(json.dumps(row, sort_keys=True) + "\n")
     print(
         f"total: baseline {sums['baseline']:.1f} s, this tree {sums['this']:.1f} s, "
-        f"ratio {sums['this'] / sums['baseline']:.2f}"
+        f"ratio {sums['this'] / sums['baseline']:.2f}; CPU {cpu['baseline']:.0f} s and {cpu['this']:.0f} s, "
+        f"ratio {cpu['this'] / cpu['baseline']:.2f}"
     )
     return 0
 
