@@ -9,7 +9,7 @@ compiled program. Only the pictures are made here:
   (`render.host.HostRenderer`) on the MJCF template of the pool's slots: the episode's floor plan is
   written into the slots once per scene (`mjcf.apply_layout`), the objects and the agent every step
   (`object_slots`, `mjcf.set_objects`, `mjcf.set_agent_pose`).
-- ``renderer="jax"``: the step renders in-jit with the ray caster (`render.pooled`), as training does.
+- ``renderer="jax"``: the step renders in-jit with the ray caster (`env.render`), as training does.
 
 Observations are NumPy copies of `TransportEnv`'s dict (see its module docstring for shapes and dtypes;
 ``rgb``/``depth`` only if ``config.render``, ``map`` only if ``config.oracle_map`` is not ``"none"``).
@@ -76,7 +76,7 @@ def object_slots(
 
     The template's target slot ``i`` has palette colour ``i``, so target ``k`` goes to slot
     ``target_color[k]``; the container and the goal to their own slots. Held and delivered targets and a
-    held container are hidden, as the in-jit renderer does (`render.pooled.render_scene`).
+    held container are hidden, as the in-jit renderer does (`env.render.render_scene`).
 
     Args:
       target_pos: float (K, 2); target_status: int (K,) `rules.IN_SCENE` / `HELD` / `DELIVERED`;
@@ -108,7 +108,7 @@ _step_program = jax.jit(lambda env, state, action: env.step(state, action))
 @functools.lru_cache(maxsize=4)
 def _jax_view(config: EnvConfig) -> Callable[[EpisodePool, WorldState], tuple[jax.Array, jax.Array]]:
     """Jitted in-jit renderer (pool, world) -> (rgb, depth), for `render()` when obs carry no pictures."""
-    from longhot_mjx.render.pooled import make_pool_renderer
+    from longhot_mjx.env.render import make_pool_renderer
 
     return jax.jit(make_pool_renderer(config))
 

@@ -4,7 +4,7 @@ One world, jittable, brax `Env` interface (vmap and auto-reset: `longhot_mjx.env
 pool episode plus one *target object* among its K + 2 objects (object index ``0..K-1`` its targets, ``K``
 the container, ``K + 1`` the goal). The agent starts at the episode's start pose; every object stands in
 its initial place and is rendered there. Motion and collision are `rules.step_world`'s (the same action
-ids), RGB-D comes from `render.pooled`, geodesic distances from the pool's fields.
+ids), RGB-D comes from `env.render`, geodesic distances from the pool's fields.
 
 Observations (a dict):
 
@@ -49,6 +49,7 @@ from longhot_mjx.env.base import PoolEnv, make_collides
 from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.fields import pooled_field_interp
 from longhot_mjx.env.pool import EpisodePool
+from longhot_mjx.env.render import make_pool_renderer
 from longhot_mjx.env.rules import WorldState, initial_world, step_world
 from longhot_mjx.env.transport import next_state, step_outputs
 from longhot_mjx.errors import EpisodeError, LongHotError
@@ -212,8 +213,6 @@ class ObjectNavEnv(PoolEnv):
         self.config = config
         self._rules = config.rules_config(pool.num_objects)
         if renderer is None and config.render:
-            from longhot_mjx.render.pooled import make_pool_renderer
-
             renderer = make_pool_renderer(self._rules)
         self._renderer = renderer
         self._collides = make_collides(config.collision, pool)

@@ -31,6 +31,7 @@ from longhot_mjx.env.config import NUM_ACTIONS, EnvConfig
 from longhot_mjx.env.metrics import METRIC_NAMES, episode_metrics, goal_distances
 from longhot_mjx.env.observations import odometry, oracle_map
 from longhot_mjx.env.pool import EpisodePool
+from longhot_mjx.env.render import make_pool_renderer
 from longhot_mjx.env.rewards import REWARD_TERMS, reward_terms
 from longhot_mjx.env.rules import WorldState, initial_world, step_world
 from longhot_mjx.errors import LongHotError
@@ -99,8 +100,6 @@ class TransportEnv(PoolEnv):
         self.pool = pool
         self.config = config
         if renderer is None and config.render:
-            from longhot_mjx.render.pooled import make_pool_renderer
-
             renderer = make_pool_renderer(config)
         self._renderer = renderer
         self._collides = make_collides(config.collision, pool) if collides is None else collides

@@ -58,12 +58,12 @@ from longhot_mjx.agents.networks import ActorCritic
 from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.objectnav import NUM_NAV_ACTIONS, NUM_TARGET_SLOTS
 from longhot_mjx.env.pool import EpisodePool
+from longhot_mjx.env.render import render_scene
 from longhot_mjx.env.rules import IN_SCENE, WorldState
 from longhot_mjx.env.transport import TransportEnv
 from longhot_mjx.evaluation.evaluate import RECORD_KEYS
 from longhot_mjx.render import raycast
 from longhot_mjx.render.camera import LIGHT_AMBIENT, LIGHT_DIFFUSE, CameraConfig
-from longhot_mjx.render.pooled import render_scene
 from longhot_mjx.scenes import objects
 from longhot_mjx.training.closeness_frames import SamplingConfig, frame_at
 

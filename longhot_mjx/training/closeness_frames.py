@@ -6,7 +6,7 @@ agent pose. With probability `near_fraction` the pose is near an object still in
 uniform in [near_min, near_max] m, yaw facing the object within +-`yaw_jitter_deg`), else uniform over the
 episode's navigable cells with a uniform yaw; candidate positions off the navigable grid are redrawn
 (`tries` per frame, falling back to a uniform pose, then to the episode's start). The frame is rendered by
-the environment's in-jit ray caster (`render.pooled.render_scene` + `render.raycast.render`), so F_O
+the environment's in-jit ray caster (`env.render.render_scene` + `render.raycast.render`), so F_O
 sees exactly what the policies see.
 
 Labels (`closeness_label`): ``max(1 - d / 5, 0)`` for an object in the scene that the frame shows, 0 for
@@ -39,11 +39,11 @@ from flax import struct
 from longhot_mjx.agents.htp.closeness import NUM_OUTPUTS, closeness_label
 from longhot_mjx.env.objectnav import object_distances, object_positions, object_slots
 from longhot_mjx.env.pool import FAR, EpisodePool
+from longhot_mjx.env.render import render_scene
 from longhot_mjx.env.rules import DELIVERED, IN_SCENE, initial_world, wrap_angle
 from longhot_mjx.errors import EpisodeError
 from longhot_mjx.render import raycast
 from longhot_mjx.render.camera import CameraConfig
-from longhot_mjx.render.pooled import render_scene
 from longhot_mjx.scenes import objects
 
 #: Slack (m) beyond the cylinder radius within which a target pixel's hit point is assigned to a target.

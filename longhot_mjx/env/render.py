@@ -1,4 +1,8 @@
-"""The in-jit renderer of the transport environment: pool episode and world state -> RGB-D (jittable)."""
+"""The in-jit renderer of the transport environment: pool episode and world state -> RGB-D (jittable).
+
+The adapter from the env's state to the ray caster's scene lives here, beside the state it reads, so that
+`render/` knows nothing of the env (the layers point down: env -> render -> scenes).
+"""
 
 from __future__ import annotations
 
