@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from longhot_mjx.render import raycast
-from longhot_mjx.render.camera import CameraConfig
+from longhot_mjx.scenes.camera import CameraConfig
 from longhot_mjx.scenes.mjcf import slots_for
 from longhot_mjx.scenes.splits import SPLITS, load_grid, load_plan
 

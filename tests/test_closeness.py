@@ -28,7 +28,7 @@ from longhot_mjx.agents.htp.closeness import (
 )
 from longhot_mjx.env.pool import FAR, build_pool
 from longhot_mjx.errors import CheckpointError, ConfigError
-from longhot_mjx.render.camera import CameraConfig
+from longhot_mjx.scenes.camera import CameraConfig
 from longhot_mjx.training.closeness_frames import SamplingConfig, frame_at, navigable_boxes, sample_frames
 from longhot_mjx.training.supervised import (
     ClosenessTrainConfig,

@@ -11,9 +11,9 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from longhot_mjx.render.camera import CameraConfig  # noqa: E402
 from longhot_mjx.render.host import HostRenderer, vertical_fovy_deg  # noqa: E402
 from longhot_mjx.scenes import mjcf, objects  # noqa: E402
+from longhot_mjx.scenes.camera import CameraConfig  # noqa: E402
 from longhot_mjx.scenes.splits import load_plan  # noqa: E402
 
 TINY = mjcf.slots_for("tiny")

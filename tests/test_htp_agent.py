@@ -30,8 +30,8 @@ from longhot_mjx.env.rules import HELD, IN_SCENE
 from longhot_mjx.evaluation import htp_step as hs
 from longhot_mjx.evaluation.evaluate import RECORD_KEYS
 from longhot_mjx.evaluation.htp import RunStats, evaluate_htp_pool
-from longhot_mjx.render.camera import LIGHT_AMBIENT, CameraConfig
 from longhot_mjx.scenes import objects
+from longhot_mjx.scenes.camera import LIGHT_AMBIENT, CameraConfig
 from longhot_mjx.training.closeness_frames import SamplingConfig, frame_at
 
 ORACLE_COLOUR = "htp-nearest-frontier-oracle-closeness-colour-nav"

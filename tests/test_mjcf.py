@@ -11,8 +11,11 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from longhot_mjx.errors import SceneGenerationError  # noqa: E402
-from longhot_mjx.render import camera  # noqa: E402
-from longhot_mjx.scenes import mjcf, objects  # noqa: E402
+from longhot_mjx.scenes import (  # noqa: E402
+    camera,  # noqa: E402
+    mjcf,
+    objects,
+)
 from longhot_mjx.scenes.floorplan import AGENT_RADIUS, FAMILIES  # noqa: E402
 from longhot_mjx.scenes.occupancy import box_distances  # noqa: E402
 from longhot_mjx.scenes.splits import SPLITS, load_plan  # noqa: E402

@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 
 from longhot_mjx.render import raycast
-from longhot_mjx.render.camera import (
+from longhot_mjx.scenes import objects
+from longhot_mjx.scenes.camera import (
     CAMERA_HEIGHT,
     CEILING_HEIGHT,
     LIGHT_AMBIENT,
     LIGHT_DIFFUSE,
     CameraConfig,
 )
-from longhot_mjx.scenes import objects
 from longhot_mjx.scenes.floorplan import TinyGenerator
 from longhot_mjx.scenes.splits import load_grid, load_plan
 

@@ -19,9 +19,9 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from longhot_mjx.render import raycast  # noqa: E402
-from longhot_mjx.render.camera import CameraConfig  # noqa: E402
 from longhot_mjx.render.host import HostRenderer  # noqa: E402
 from longhot_mjx.scenes import mjcf, objects  # noqa: E402
+from longhot_mjx.scenes.camera import CameraConfig  # noqa: E402
 from longhot_mjx.scenes.splits import SPLITS, load_grid, load_plan  # noqa: E402
 
 SEEDS = (SPLITS["train"][1][0], SPLITS["train"][1][7], SPLITS["val"][1][5], SPLITS["test"][1][3])

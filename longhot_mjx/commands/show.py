@@ -49,9 +49,9 @@ def reference_path(grid, ep) -> np.ndarray:
 def render_start_view(ep, size: int = 256) -> tuple[np.ndarray, np.ndarray, float]:
     """RGB uint8 ``(size, size, 3)``, depth float32 ``(size, size)`` at the start pose, and the depth clip."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from longhot_mjx.render.camera import CameraConfig
     from longhot_mjx.render.host import HostRenderer
     from longhot_mjx.scenes import mjcf
+    from longhot_mjx.scenes.camera import CameraConfig
     from longhot_mjx.scenes.splits import load_plan
 
     plan = load_plan(ep.scene_family, ep.scene_seed)

@@ -48,8 +48,8 @@ from longhot_mjx.env.pool import EpisodePool, build_pool  # noqa: E402
 from longhot_mjx.env.rules import DELIVERED, IN_SCENE, WorldState  # noqa: E402
 from longhot_mjx.env.transport import TransportEnv  # noqa: E402
 from longhot_mjx.errors import LongHotError  # noqa: E402
-from longhot_mjx.render.camera import CameraConfig  # noqa: E402
 from longhot_mjx.scenes import mjcf  # noqa: E402
+from longhot_mjx.scenes.camera import CameraConfig  # noqa: E402
 from longhot_mjx.scenes.floorplan import AGENT_RADIUS, FloorPlan  # noqa: E402
 from longhot_mjx.scenes.objects import K_MAX  # noqa: E402
 from longhot_mjx.scenes.occupancy import OccupancyGrid  # noqa: E402

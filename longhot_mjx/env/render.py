@@ -15,8 +15,8 @@ from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.pool import EpisodePool
 from longhot_mjx.env.rules import IN_SCENE, WorldState
 from longhot_mjx.render import raycast
-from longhot_mjx.render.camera import CameraConfig
 from longhot_mjx.scenes import objects
+from longhot_mjx.scenes.camera import CameraConfig
 
 
 def render_scene(pool: EpisodePool, world: WorldState) -> raycast.RenderScene:

@@ -63,8 +63,8 @@ from longhot_mjx.env.rules import IN_SCENE, WorldState
 from longhot_mjx.env.transport import TransportEnv
 from longhot_mjx.evaluation.evaluate import RECORD_KEYS
 from longhot_mjx.render import raycast
-from longhot_mjx.render.camera import LIGHT_AMBIENT, LIGHT_DIFFUSE, CameraConfig
 from longhot_mjx.scenes import objects
+from longhot_mjx.scenes.camera import LIGHT_AMBIENT, LIGHT_DIFFUSE, CameraConfig
 from longhot_mjx.training.closeness_frames import SamplingConfig, frame_at
 
 HOST_KEYS = ("depth", "odometry", "hand", "goal_state", "collided", "closeness", "executed", "done", "step")

@@ -185,9 +185,9 @@ class ViewRenderer:
     """
 
     def __init__(self, pool: EpisodePool, size: int = VIDEO_SIZE, max_depth: float = 5.0):
-        from longhot_mjx.render.camera import CameraConfig
         from longhot_mjx.render.host import HostRenderer
         from longhot_mjx.scenes import mjcf
+        from longhot_mjx.scenes.camera import CameraConfig
 
         if not 16 <= size <= mjcf.MAX_RENDER_SIZE:
             raise LongHotError(f"video size must be in 16..{mjcf.MAX_RENDER_SIZE} pixels, got {size}")

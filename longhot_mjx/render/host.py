@@ -23,8 +23,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from longhot_mjx.render.camera import CameraConfig  # noqa: E402
 from longhot_mjx.scenes import mjcf, objects  # noqa: E402
+from longhot_mjx.scenes.camera import CameraConfig  # noqa: E402
 
 
 def vertical_fovy_deg(config: CameraConfig) -> float:

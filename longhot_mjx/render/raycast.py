@@ -24,7 +24,7 @@ axis, as MuJoCo's depth buffer), clipped to ``max_depth``; a ray that hits nothi
 class `CLASS_NONE` and black. Classes and colours are those of the nearest surface even beyond
 ``max_depth`` (only depth is clipped). There is no near clip plane (MuJoCo's template clips at 1 cm).
 
-Shading is the headlight model of `longhot_mjx.render.camera`: ``rgb * (LIGHT_AMBIENT + LIGHT_DIFFUSE *
+Shading is the headlight model of `longhot_mjx.scenes.camera`: ``rgb * (LIGHT_AMBIENT + LIGHT_DIFFUSE *
 max(0, -n . f))`` with ``f`` the camera's forward axis, clipped to [0, 1] and rounded to uint8. Floor,
 ceiling and the tops of objects have vertical normals, so they receive the ambient term only.
 
@@ -43,8 +43,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from longhot_mjx.errors import LongHotError
-from longhot_mjx.render.camera import CEILING_HEIGHT, LIGHT_AMBIENT, LIGHT_DIFFUSE, CameraConfig
 from longhot_mjx.scenes import objects
+from longhot_mjx.scenes.camera import CEILING_HEIGHT, LIGHT_AMBIENT, LIGHT_DIFFUSE, CameraConfig
 from longhot_mjx.scenes.floorplan import FloorPlan
 
 #: Cylinder slots of a scene, in order: the K_MAX targets, then the container, then the goal.

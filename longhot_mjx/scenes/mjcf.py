@@ -30,7 +30,7 @@ planar disc-box distance, and MJX's sphere/box test is exact (its capsule/box te
 at box corners; MJX has no cylinder/box test).
 
 Rendering: every geom has a material with no specular and no reflectance; the headlight follows
-`render.camera` (ambient LIGHT_AMBIENT, diffuse LIGHT_DIFFUSE, specular 0); there are no other lights,
+`scenes.camera` (ambient LIGHT_AMBIENT, diffuse LIGHT_DIFFUSE, specular 0); there are no other lights,
 no skybox, haze or fog, and no multisampling. Near/far clip planes are 0.01 m / 200 m.
 
 Host-only (NumPy + the MuJoCo C API), except `set_objects` and `set_agent_pose`, which also accept an
@@ -46,8 +46,7 @@ import mujoco
 import numpy as np
 
 from longhot_mjx.errors import SceneGenerationError
-from longhot_mjx.render import camera
-from longhot_mjx.scenes import objects
+from longhot_mjx.scenes import camera, objects
 from longhot_mjx.scenes.floorplan import AGENT_RADIUS, FloorPlan
 
 #: Where unused slots and objects that are not in the scene are parked (z, metres): far below the floor.

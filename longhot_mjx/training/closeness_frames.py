@@ -43,8 +43,8 @@ from longhot_mjx.env.render import render_scene
 from longhot_mjx.env.rules import DELIVERED, IN_SCENE, initial_world, wrap_angle
 from longhot_mjx.errors import EpisodeError
 from longhot_mjx.render import raycast
-from longhot_mjx.render.camera import CameraConfig
 from longhot_mjx.scenes import objects
+from longhot_mjx.scenes.camera import CameraConfig
 
 #: Slack (m) beyond the cylinder radius within which a target pixel's hit point is assigned to a target.
 HIT_TOLERANCE = 0.05

@@ -54,8 +54,8 @@ from longhot_mjx.env.pool import EpisodePool
 from longhot_mjx.errors import ConfigError, LongHotError
 from longhot_mjx.files import write_json
 from longhot_mjx.render import raycast
-from longhot_mjx.render.camera import CameraConfig
 from longhot_mjx.scenes import objects
+from longhot_mjx.scenes.camera import CameraConfig
 from longhot_mjx.training.closeness_frames import (
     ClosenessBatch,
     SamplingConfig,

@@ -69,8 +69,8 @@ import math
 import cv2
 import numpy as np
 
-from longhot_mjx.render.camera import CAMERA_HEIGHT, CEILING_HEIGHT, HFOV_DEG, MAX_DEPTH, CameraConfig
 from longhot_mjx.render.raycast import pixel_slopes
+from longhot_mjx.scenes.camera import CAMERA_HEIGHT, CEILING_HEIGHT, HFOV_DEG, MAX_DEPTH, CameraConfig
 from longhot_mjx.scenes.floorplan import AGENT_RADIUS
 
 #: Cell states.
@@ -91,9 +91,9 @@ class MapConfig:
       cell_size: edge of a square cell, 0.05 to 0.1 m.
       half_extent: the grid covers at least ``[-half_extent, half_extent]`` around the start in x and y.
       agent_radius: radius of the agent disc (footprint seen free; inflation of obstacles).
-      camera_height, hfov_deg, max_depth: the camera (docs/task.md §3 defaults, `render.camera`).
+      camera_height, hfov_deg, max_depth: the camera (docs/task.md §3 defaults, `scenes.camera`).
       obstacle_heights: (low, high) heights of points that are obstacle hits; high stays below the
-        ceiling (`render.camera.CEILING_HEIGHT`).
+        ceiling (`scenes.camera.CEILING_HEIGHT`).
       max_gap: blocking points of neighbouring columns closer than this are joined by hits.
       hit_evidence, miss_evidence, evidence_range: the per-cell evidence (see the module docstring).
     """

@@ -1,4 +1,5 @@
-"""The egocentric camera and lighting model every renderer follows (docs/task.md §3 defaults)."""
+"""The egocentric camera and lighting model every renderer follows (docs/task.md §3 defaults): a property of
+the scenes (the MJCF template sets its headlight from it; both renderers read it), so it lives in scenes/."""
 
 from __future__ import annotations
 
