@@ -23,11 +23,11 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 from envkit import tiny_episode  # noqa: E402
 from longhot_mjx.env.config import DROP, FORWARD, PICKUP, TURN_LEFT, TURN_RIGHT, EnvConfig  # noqa: E402
-from longhot_mjx.env.host_env import RENDER_GAP, HostTransportEnv, object_slots  # noqa: E402
 from longhot_mjx.env.pool import build_pool  # noqa: E402
 from longhot_mjx.env.rules import DELIVERED, HELD, IN_SCENE  # noqa: E402
 from longhot_mjx.env.transport import TransportEnv  # noqa: E402
 from longhot_mjx.errors import LongHotError  # noqa: E402
+from longhot_mjx.host_env import RENDER_GAP, HostTransportEnv, object_slots  # noqa: E402
 from longhot_mjx.scenes import mjcf, objects  # noqa: E402
 
 F, L, R, P, D = FORWARD, TURN_LEFT, TURN_RIGHT, PICKUP, DROP

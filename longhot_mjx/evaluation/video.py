@@ -214,7 +214,7 @@ class ViewRenderer:
 
     def views(self, world: WorldState) -> tuple[np.ndarray, np.ndarray]:
         """rgb uint8 (S, S, 3) and planar depth float32 (S, S) metres of `world` (a NumPy `WorldState`)."""
-        from longhot_mjx.env.host_env import object_slots
+        from longhot_mjx.host_env import object_slots
         from longhot_mjx.scenes import mjcf
 
         ep = int(world.episode)

@@ -1,5 +1,8 @@
 """Long-HOT as a single-world `gymnasium.Env` on the host (host-only; the rules run in jitted JAX).
 
+It sits above `env` and `viz` (its `render()` draws the top-down map with `viz.topdown`) and below
+`evaluation`, which records videos through it.
+
 The task is not written a second time here: every `reset` and `step` calls the jitted
 `TransportEnv.reset_to` / `TransportEnv.step` of `env.transport` (rules, rewards, metrics and the
 non-visual observations), with the episode pool passed as an argument so it is never baked into the
