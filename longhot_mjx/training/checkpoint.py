@@ -1,6 +1,5 @@
-"""Checkpoints of the flat agents: orbax arrays with the run's configs as JSON beside them (host-only).
-
-A checkpoint is a folder:
+"""Checkpoints of the PPO policies (the flat agents and the object-nav policy; host-only), in the folder
+format of `longhot_mjx.checkpoint` that every learned part shares:
 
   meta.json           {"format": 1, "agent": kind, "step": updates done, "env_steps": int,
                        "params_dtype": "float32" or "float16"}
@@ -17,15 +16,14 @@ float16``): half the size; `load_policy` casts them back to float32, so the netw
 parameters rounded to float16's 11 significant bits (relative error <= 2**-11).
 
 `save_checkpoint` writes everything into a temporary sibling folder and renames it into place, so a folder
-that exists is complete. `load_policy` rebuilds the network from the folder alone. Nothing is unpickled:
-the configs are JSON, the arrays orbax's tensorstore format. Every problem raises `CheckpointError`.
+that exists is complete. `load_policy` rebuilds the network from the folder alone. Every problem raises
+`CheckpointError`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 import os
 from pathlib import Path
 from typing import Any
@@ -42,14 +40,20 @@ from longhot_mjx.agents.networks import (
     initial_carry,
     make_network,
 )
-from longhot_mjx.config import config_from_dict, save_config_json, to_dict
+from longhot_mjx.checkpoint import (
+    FORMAT,
+    is_count,
+    open_checkpoint,
+    read_checkpoint_json,
+    restore_arrays,
+    write_checkpoint,
+)
+from longhot_mjx.config import config_from_dict, to_dict
 from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.objectnav import ObjectNavConfig
 from longhot_mjx.errors import CheckpointError, LongHotError
-from longhot_mjx.files import orbax_checkpointer, save_orbax, staged_folder
 from longhot_mjx.training.ppo import RunnerState, TrainConfig, Trainer, make_optimizer
 
-FORMAT = 1
 #: How a checkpoint may store its floating-point parameters (float32: as trained).
 PARAMS_DTYPES = ("float32", "float16")
 
@@ -75,41 +79,16 @@ def save_checkpoint(
         if opt_state is not None:
             raise CheckpointError("only a policy-only checkpoint can store its parameters as float16")
         params = _to_float16(params)
-    with staged_folder(path) as tmp:
-        arrays = {"params": params} if opt_state is None else {"params": params, "opt_state": opt_state}
-        save_orbax(tmp, **arrays)
-        save_config_json(train_config, tmp / "train_config.json")
-        save_config_json(env_config, tmp / "env_config.json")
-        meta = {
-            "format": FORMAT,
-            "agent": train_config.agent,
-            "step": int(step),
-            "env_steps": int(step) * train_config.num_envs * train_config.num_steps,
-            "resumable": opt_state is not None,
-            "params_dtype": params_dtype,
-        }
-        (tmp / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
-    return path
-
-
-#: Largest JSON file of a checkpoint read (its configs and meta.json are a few KB).
-MAX_JSON_BYTES = 2**22
-
-
-def read_checkpoint_json(path: Path) -> dict[str, Any]:
-    """The JSON object in a checkpoint file; `CheckpointError` if missing or corrupt (host-only)."""
-    from longhot_mjx.files import read_json
-
-    if not path.is_file():
-        raise CheckpointError(f"{path.parent}: not a checkpoint, {path.name} is missing")
-    data = read_json(path, CheckpointError, "checkpoint file", MAX_JSON_BYTES, "corrupt checkpoint file")
-    if not isinstance(data, dict):
-        raise CheckpointError(f"{path}: corrupt checkpoint file (expected a JSON object)")
-    return data
-
-
-def _is_count(v: Any) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+    arrays = {"params": params} if opt_state is None else {"params": params, "opt_state": opt_state}
+    meta = {
+        "agent": train_config.agent,
+        "step": int(step),
+        "env_steps": int(step) * train_config.num_envs * train_config.num_steps,
+        "resumable": opt_state is not None,
+        "params_dtype": params_dtype,
+    }
+    configs = {"train_config.json": train_config, "env_config.json": env_config}
+    return write_checkpoint(path, arrays, configs, meta)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,26 +107,10 @@ class CheckpointInfo:
 
 def read_checkpoint_info(path: str | os.PathLike, kind: str | None = None) -> CheckpointInfo:
     """Read and check the JSON side of a checkpoint (`kind`: the agent it must hold, if given)."""
-    path = Path(path).absolute()
-    if not path.is_dir():
-        what = "a file, not a checkpoint folder" if path.exists() else "no checkpoint folder there"
-        raise CheckpointError(f"{path}: {what}")
-    if not (path / "meta.json").exists() and not (path / "params").exists():
-        raise CheckpointError(f"{path}: not a checkpoint folder (no meta.json, no params/)")
-    meta = read_checkpoint_json(path / "meta.json")
-    if "agent" not in meta and isinstance(meta.get("model"), str):
-        raise CheckpointError(
-            f"{path}: a {meta['model'][:40]!r} model checkpoint (HTP's F_O goes to --closeness), "
-            "not a trained agent's"
-        )
-    fmt = meta.get("format")
-    if isinstance(fmt, bool) or fmt != FORMAT:
-        raise CheckpointError(f"{path}: checkpoint format {fmt!r}, this version reads {FORMAT}")
-    agent = meta.get("agent")
-    if not isinstance(agent, str) or agent not in AGENT_KINDS:
-        raise CheckpointError(f"{path}/meta.json: unknown agent {agent!r}; known: {', '.join(AGENT_KINDS)}")
-    if kind is not None and agent != kind:
-        raise CheckpointError(f"{path}: checkpoint holds a {agent!r} agent, not {kind!r}")
+    path, meta = open_checkpoint(
+        path, "agent", kind, known=AGENT_KINDS, other_hint="HTP's F_O goes to --closeness"
+    )
+    agent = meta["agent"]
     resumable = meta.get("resumable", True)
     if not isinstance(resumable, bool):
         raise CheckpointError(f"{path}/meta.json: resumable must be true or false, got {resumable!r}")
@@ -158,13 +121,10 @@ def read_checkpoint_info(path: str | os.PathLike, kind: str | None = None) -> Ch
         )
     if resumable and params_dtype != "float32":
         raise CheckpointError(f"{path}/meta.json: a resumable checkpoint stores float32 parameters")
-    for key in ("step", "env_steps"):
-        if (key == "step" or key in meta) and not _is_count(meta.get(key)):
-            raise CheckpointError(
-                f"{path}/meta.json: {key} must be a non-negative integer, got {meta.get(key)!r}"
-            )
-    if not (path / "params").is_dir():
-        raise CheckpointError(f"{path}: not a complete checkpoint, params/ is missing")
+    if "env_steps" in meta and not is_count(meta["env_steps"]):
+        raise CheckpointError(
+            f"{path}/meta.json: env_steps must be a non-negative integer, got {meta['env_steps']!r}"
+        )
     if resumable and not (path / "opt_state").is_dir():
         raise CheckpointError(f"{path}: not a complete checkpoint, opt_state/ is missing")
     try:
@@ -184,76 +144,6 @@ def read_checkpoint_info(path: str | os.PathLike, kind: str | None = None) -> Ch
     return CheckpointInfo(
         path, agent, meta["step"], int(meta.get("env_steps", 0)), train, env, resumable, params_dtype
     )
-
-
-def restore_arrays(path: Path, target: Any) -> Any:
-    """The orbax pytree at `path`, checked against `target`'s structure, shapes and dtypes (host-only).
-
-    The arrays land on this process's first device whatever devices wrote them, so a checkpoint saved on
-    a GPU (or over several devices) loads on a CPU and the other way round.
-    """
-    device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
-    abstract = jax.tree.map(
-        lambda x: jax.ShapeDtypeStruct(jnp.shape(x), jnp.result_type(x), sharding=device), target
-    )
-    ckpt = orbax_checkpointer()
-    try:
-        _check_stored_shapes(ckpt, path, abstract)
-        restored = ckpt.restore(path, abstract)
-    except CheckpointError:
-        raise
-    except Exception as err:  # orbax raises many kinds for unreadable or mismatched arrays
-        first = next((line.strip() for line in str(err).splitlines() if line.strip()), "")
-        first = first if len(first) <= 300 else first[:297] + "..."
-        raise CheckpointError(
-            f"{path}: corrupt or mismatched checkpoint arrays ({type(err).__name__}: {first})"
-        ) from None
-    finally:
-        ckpt.close()  # its background threads and event loop end here, not at interpreter exit
-    shapes = lambda t: jax.tree.map(lambda x: (tuple(jnp.shape(x)), str(jnp.result_type(x))), t)  # noqa: E731
-    if jax.tree.structure(restored) != jax.tree.structure(target) or shapes(restored) != shapes(target):
-        raise CheckpointError(f"{path}: checkpoint arrays do not match the network of its config")
-    return restored
-
-
-def _leaf_shapes(tree: Any) -> dict[tuple[str, ...], tuple[tuple[int, ...], str]]:
-    """{path of key names: (shape, dtype)} of the array leaves of `tree` (any pytree of orbax or JAX)."""
-
-    def name(k: Any) -> str:
-        for attr in ("key", "name", "idx"):
-            if hasattr(k, attr):
-                return str(getattr(k, attr))
-        return str(k)
-
-    leaves = jax.tree_util.tree_leaves_with_path(tree)
-    return {
-        tuple(name(k) for k in p): (tuple(v.shape), str(v.dtype)) for p, v in leaves if hasattr(v, "shape")
-    }
-
-
-def _check_stored_shapes(ckpt: Any, path: Path, abstract: Any) -> None:
-    """`CheckpointError` if an array stored at `path` has another shape or dtype than the same array of
-    `abstract`, read from orbax's metadata before any array: a restore that fails part-way leaves orbax's
-    other reads running, and their errors would print long after ours."""
-    import logging
-
-    absl = logging.getLogger("absl")
-    level = absl.level
-    absl.setLevel(logging.CRITICAL)  # a damaged folder's metadata is reported by the restore, in one line
-    try:
-        meta = ckpt.metadata(path)
-    except Exception:  # noqa: BLE001 (unreadable metadata: the restore names the problem)
-        return
-    finally:
-        absl.setLevel(level)
-    stored = _leaf_shapes(getattr(meta, "item_metadata", meta))
-    for key, want in _leaf_shapes(abstract).items():
-        if key in stored and stored[key] != want:
-            (s_shape, s_dtype), (w_shape, w_dtype) = stored[key], want
-            raise CheckpointError(
-                f"{path}: corrupt or mismatched checkpoint arrays: {'.'.join(key)} is stored as "
-                f"{s_dtype}{list(s_shape)}, the network of its config has {w_dtype}{list(w_shape)}"
-            )
 
 
 def _param_template(info: CheckpointInfo) -> Any:

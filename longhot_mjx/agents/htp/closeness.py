@@ -17,14 +17,14 @@ docs/task.md §7's visual encoder (kernels 8/4/3, strides 4/2/1, channels 32/64/
 -> Dense `features` -> Dense 10
 logits; the scores are their sigmoids.
 
-Checkpoints (host-only; `save_closeness` / `load_closeness`) are folders:
+Checkpoints (host-only; `save_closeness` / `load_closeness`) are folders of the format every learned part
+shares (`longhot_mjx.checkpoint`):
 
   meta.json              {"format": 1, "model": "closeness", "step": training steps done}
   closeness_config.json  the `ClosenessConfig` (enough to rebuild the network)
   train_config.json      the training run's config (optional; provenance only)
   params/                orbax: the network parameters
 
-written into a temporary sibling folder and renamed into place, so a folder that exists is complete.
 Every problem of a folder raises `CheckpointError`.
 """
 
@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 import os
 from pathlib import Path
 from typing import Any, Literal
@@ -42,19 +41,17 @@ import jax
 import jax.numpy as jnp
 
 from longhot_mjx.agents.networks import ConvEncoder
-from longhot_mjx.config import config_from_dict, save_config_json
+from longhot_mjx.checkpoint import open_checkpoint, read_checkpoint_json, restore_arrays, write_checkpoint
+from longhot_mjx.config import config_from_dict
 from longhot_mjx.env.objectnav import CONTAINER_SLOT, GOAL_SLOT, NUM_TARGET_SLOTS
 from longhot_mjx.errors import CheckpointError, ConfigError, LongHotError
-from longhot_mjx.files import save_orbax, staged_folder
 from longhot_mjx.scenes.objects import TARGET_NAMES
-from longhot_mjx.training.checkpoint import read_checkpoint_json, restore_arrays
 
 #: Scores per frame: the K_MAX palette colours, the container, the goal.
 NUM_OUTPUTS = NUM_TARGET_SLOTS
 CONTAINER_OUTPUT = CONTAINER_SLOT
 GOAL_OUTPUT = GOAL_SLOT
 OUTPUT_NAMES: tuple[str, ...] = (*TARGET_NAMES, "container", "goal")
-FORMAT = 1
 MODEL = "closeness"
 
 
@@ -185,34 +182,16 @@ def save_closeness(
 
     `train_config` (a dataclass config, optional) is stored as train_config.json for provenance.
     """
-    path = Path(path).absolute()
-    with staged_folder(path) as tmp:
-        save_orbax(tmp, params=params)
-        save_config_json(config, tmp / "closeness_config.json")
-        if train_config is not None:
-            save_config_json(train_config, tmp / "train_config.json")
-        meta = {"format": FORMAT, "model": MODEL, "step": int(step)}
-        (tmp / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
-    return path
+    configs = {"closeness_config.json": config}
+    if train_config is not None:
+        configs["train_config.json"] = train_config
+    return write_checkpoint(path, {"params": params}, configs, {"model": MODEL, "step": int(step)})
 
 
 def read_closeness_config(path: str | os.PathLike) -> tuple[ClosenessConfig, int]:
     """The `ClosenessConfig` and step count of the checkpoint folder at `path` (its JSON side only)."""
-    path = Path(path).absolute()
-    if not path.is_dir():
-        raise CheckpointError(f"{path}: no checkpoint folder there")
-    if not (path / "params").is_dir():
-        raise CheckpointError(f"{path}: not a complete checkpoint, params/ is missing")
-    meta = read_checkpoint_json(path / "meta.json")
-    if meta.get("model") != MODEL:
-        raise CheckpointError(f"{path}/meta.json: holds model {meta.get('model')!r}, not {MODEL!r}")
-    if meta.get("format") != FORMAT:
-        raise CheckpointError(
-            f"{path}: checkpoint format {meta.get('format')!r}, this version reads {FORMAT}"
-        )
-    step = meta.get("step")
-    if isinstance(step, bool) or not isinstance(step, int) or step < 0:
-        raise CheckpointError(f"{path}/meta.json: step must be a non-negative integer, got {step!r}")
+    path, meta = open_checkpoint(path, "model", MODEL, other_hint="a trained agent goes to --checkpoint")
+    step = meta["step"]
     file = path / "closeness_config.json"
     data = read_checkpoint_json(file)
     try:
