@@ -24,7 +24,7 @@ from longhot_mjx.agents.htp.agent import HTPAgent
 from longhot_mjx.env.config import load_env_config
 from longhot_mjx.env.pool import build_pool
 from longhot_mjx.evaluation.htp import evaluate_htp_pool
-from longhot_mjx.evaluation.htp_methods import htp_method, htp_method_names
+from longhot_mjx.evaluation.registry import htp_method, htp_method_names
 from longhot_mjx.files import append_json_line
 from longhot_mjx.scenes.episodes import sample_episodes
 

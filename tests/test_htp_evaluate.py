@@ -18,7 +18,7 @@ from longhot_mjx.env.pool import build_pool
 from longhot_mjx.errors import CheckpointError, ConfigError
 from longhot_mjx.evaluation import htp_step as hs
 from longhot_mjx.evaluation.htp import RunStats, evaluate_htp_pool
-from longhot_mjx.evaluation.htp_methods import htp_method_names
+from longhot_mjx.evaluation.registry import htp_method_names
 
 ORACLE_COLOUR = "htp-nearest-frontier-oracle-closeness-colour-nav"
 

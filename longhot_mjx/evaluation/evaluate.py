@@ -24,7 +24,8 @@ from longhot_mjx.env.pool import EpisodePool, build_pool
 from longhot_mjx.env.transport import TransportEnv
 from longhot_mjx.env.wrappers import VmapWrapper
 from longhot_mjx.errors import ConfigError
-from longhot_mjx.evaluation.methods import Policy, env_config_run, make_policy
+from longhot_mjx.evaluation.methods import Policy, env_config_run
+from longhot_mjx.evaluation.registry import make_policy
 from longhot_mjx.files import write_json  # noqa: F401 (re-exported: commands write metrics.json with it)
 
 RECORD_KEYS = (*METRIC_NAMES, "g_pl", "steps")

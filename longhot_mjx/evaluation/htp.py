@@ -63,8 +63,9 @@ from longhot_mjx.evaluation.evaluate import (
     summarize,
     with_range,
 )
-from longhot_mjx.evaluation.htp_methods import HTPMethod, htp_method
+from longhot_mjx.evaluation.htp_methods import HTPMethod
 from longhot_mjx.evaluation.htp_step import CONTROL_ROWS, StepSpec, init_batch, step_controls
+from longhot_mjx.evaluation.registry import htp_method
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """The HTP variants' two pluggable parts (no heavy imports: the CLI's registry builds them).
 
 Which variants exist, and their names, is the method registry's (`evaluation.registry`, family ``htp``);
-`htp_method(name)` gives the registered variant's `HTPMethod`.
+`registry.htp_method(name)` gives the registered variant's `HTPMethod`.
 """
 
 from __future__ import annotations
@@ -28,22 +28,4 @@ class HTPMethod:
         return not self.oracle_closeness
 
 
-def htp_method(name: str) -> HTPMethod:
-    """The `HTPMethod` of the registered HTP variant `name` (`ConfigError` for anything else)."""
-    from longhot_mjx.errors import ConfigError
-    from longhot_mjx.evaluation.registry import get_method
-
-    method = get_method(name)
-    if method.family != "htp":
-        raise ConfigError(f"method {name!r} is not an HTP variant")
-    return method.build()
-
-
-def htp_method_names() -> list[str]:
-    """The registered HTP variants' names, sorted."""
-    from longhot_mjx.evaluation.registry import METHODS
-
-    return sorted(name for name, m in METHODS.items() if m.family == "htp")
-
-
-__all__ = ["HTPMethod", "htp_method", "htp_method_names"]
+__all__ = ["HTPMethod"]

@@ -1,4 +1,5 @@
-"""Policies that `longhot evaluate` can run, by name (each acts on a batch of worlds inside jit)."""
+"""The batched policies of the flat methods (each acts on a batch of worlds inside jit); which exist, by
+name, is the method registry's (`evaluation.registry.make_policy`)."""
 
 from __future__ import annotations
 
@@ -107,14 +108,3 @@ def checkpoint_policy(kind: str) -> Callable[..., Policy]:
         )
 
     return factory
-
-
-def make_policy(name: str, pool: EpisodePool, config: EnvConfig, checkpoint: str | None = None) -> Policy:
-    """The policy of the registered flat method `name` (`evaluation.registry`)."""
-    from longhot_mjx.errors import ConfigError
-    from longhot_mjx.evaluation.registry import get_method
-
-    method = get_method(name)
-    if method.family != "flat":
-        raise ConfigError(f"method {name!r} is not a batched policy (family {method.family!r})")
-    return method.build()(pool, config, checkpoint)

@@ -140,6 +140,29 @@ def resolve_checkpoints(method: Method, checkpoint: str | None, closeness: str |
     return checkpoint, closeness
 
 
+def make_policy(name: str, pool: Any, config: Any, checkpoint: str | None = None) -> Any:
+    """The `evaluation.methods.Policy` of the registered flat method `name` for episodes `pool` (an
+    `env.pool.EpisodePool`) and env config `config`, loading `checkpoint` if it is a learned one."""
+    method = get_method(name)
+    if method.family != "flat":
+        raise ConfigError(f"method {name!r} is not a batched policy (family {method.family!r})")
+    return method.build()(pool, config, checkpoint)
+
+
+def htp_method(name: str) -> Any:
+    """The `evaluation.htp_methods.HTPMethod` of the registered HTP variant `name` (`ConfigError` for
+    anything else)."""
+    method = get_method(name)
+    if method.family != "htp":
+        raise ConfigError(f"method {name!r} is not an HTP variant")
+    return method.build()
+
+
+def htp_method_names() -> list[str]:
+    """The registered HTP variants' names, sorted."""
+    return sorted(name for name, m in METHODS.items() if m.family == "htp")
+
+
 def _flat(kind: str) -> Callable[[], Any]:
     def build() -> Any:
         from longhot_mjx.evaluation.methods import checkpoint_policy
@@ -221,6 +244,9 @@ __all__ = [
     "Method",
     "check_flags",
     "get_method",
+    "htp_method",
+    "htp_method_names",
+    "make_policy",
     "register_method",
     "resolve_checkpoints",
     "shipped_checkpoint",
