@@ -187,7 +187,8 @@ def make_part(start: int, stop: int, of: int, **changes) -> dict:
     --range` writes it (built by the evaluation's own `summarize`), with top-level `changes`."""
     from longhot_mjx.env.config import EnvConfig
     from longhot_mjx.env.metrics import BINARY_METRICS
-    from longhot_mjx.evaluation.evaluate import RECORD_KEYS, summarize, with_range
+    from longhot_mjx.evaluation.evaluate import summarize, with_range
+    from longhot_mjx.evaluation.rollout import RECORD_KEYS
 
     records = []
     for i in range(start, stop):

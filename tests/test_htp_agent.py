@@ -28,8 +28,8 @@ from longhot_mjx.env.config import DROP, FORWARD, PICKUP, TURN_LEFT, TURN_RIGHT,
 from longhot_mjx.env.pool import build_pool
 from longhot_mjx.env.rules import HELD, IN_SCENE
 from longhot_mjx.evaluation import htp_step as hs
-from longhot_mjx.evaluation.evaluate import RECORD_KEYS
 from longhot_mjx.evaluation.htp import RunStats, evaluate_htp_pool
+from longhot_mjx.evaluation.rollout import RECORD_KEYS
 from longhot_mjx.scenes import objects
 from longhot_mjx.scenes.camera import LIGHT_AMBIENT, CameraConfig
 from longhot_mjx.training.closeness_frames import SamplingConfig, frame_at

@@ -17,9 +17,9 @@ from longhot_mjx.agents.htp.mapping import FREE, OCCUPIED, UNKNOWN
 from longhot_mjx.env.config import FORWARD, EnvConfig
 from longhot_mjx.env.pool import build_pool
 from longhot_mjx.errors import ConfigError
-from longhot_mjx.evaluation.evaluate import RECORD_KEYS
 from longhot_mjx.evaluation.htp import evaluate_htp_pool
 from longhot_mjx.evaluation.htp_video import run_htp_episode, still_name, video_name
+from longhot_mjx.evaluation.rollout import RECORD_KEYS
 from longhot_mjx.scenes import objects
 from longhot_mjx.viz import htp as vh
 from longhot_mjx.viz.video import header_height

@@ -16,9 +16,10 @@ from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.pool import build_pool
 from longhot_mjx.errors import LongHotError
 from longhot_mjx.evaluation import video
-from longhot_mjx.evaluation.evaluate import RECORD_KEYS, evaluate_pool
+from longhot_mjx.evaluation.evaluate import evaluate_pool
 from longhot_mjx.evaluation.methods import Policy
 from longhot_mjx.evaluation.registry import METHODS, Method
+from longhot_mjx.evaluation.rollout import RECORD_KEYS
 from longhot_mjx.scenes import objects
 from longhot_mjx.scenes.splits import load_grid, load_plan
 from longhot_mjx.viz.topdown import world_to_pixel
@@ -210,7 +211,8 @@ def test_mp4_writer_is_atomic(tmp_path):
 
 
 def test_pooling_episodes_in_chunks_changes_no_record(monkeypatch, tmp_path):
-    from longhot_mjx.evaluation.evaluate import evaluate_episodes, pool_chunks
+    from longhot_mjx.evaluation.evaluate import evaluate_episodes
+    from longhot_mjx.evaluation.rollout import pool_chunks
 
     assert pool_chunks(5, 2) == [(0, 2), (2, 4), (4, 5)]
     assert pool_chunks(5, 3, multiple=2) == [(0, 2), (2, 4), (4, 5)]  # whole batches

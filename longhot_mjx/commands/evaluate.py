@@ -19,8 +19,8 @@ HELP = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from longhot_mjx.evaluation.evaluate import POOL_EPISODES
     from longhot_mjx.evaluation.registry import METHODS
+    from longhot_mjx.evaluation.rollout import POOL_EPISODES
 
     parser.add_argument(
         "--method",

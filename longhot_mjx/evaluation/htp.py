@@ -55,17 +55,11 @@ from longhot_mjx.agents.htp.astar import ControllerConfig
 from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.pool import EpisodePool, build_pool
 from longhot_mjx.errors import CheckpointError, ConfigError
-from longhot_mjx.evaluation.evaluate import (
-    POOL_EPISODES,
-    RECORD_KEYS,
-    check_range,
-    pool_chunks,
-    summarize,
-    with_range,
-)
+from longhot_mjx.evaluation.evaluate import summarize, with_range
 from longhot_mjx.evaluation.htp_methods import HTPMethod
 from longhot_mjx.evaluation.htp_step import CONTROL_ROWS, StepSpec, init_batch, step_controls
 from longhot_mjx.evaluation.registry import htp_method
+from longhot_mjx.evaluation.rollout import POOL_EPISODES, RECORD_KEYS, check_range, pool_chunks
 
 
 @dataclasses.dataclass(frozen=True)

@@ -61,7 +61,7 @@ from longhot_mjx.env.pool import EpisodePool
 from longhot_mjx.env.render import render_scene
 from longhot_mjx.env.rules import IN_SCENE, WorldState
 from longhot_mjx.env.transport import TransportEnv
-from longhot_mjx.evaluation.evaluate import RECORD_KEYS
+from longhot_mjx.evaluation.rollout import RECORD_KEYS
 from longhot_mjx.render import raycast
 from longhot_mjx.scenes import objects
 from longhot_mjx.scenes.camera import LIGHT_AMBIENT, LIGHT_DIFFUSE, CameraConfig

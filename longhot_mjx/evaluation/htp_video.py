@@ -40,7 +40,6 @@ from longhot_mjx.env.config import ACTION_NAMES, EnvConfig
 from longhot_mjx.env.pool import EpisodePool, build_pool
 from longhot_mjx.env.rules import DELIVERED, HELD, IN_SCENE
 from longhot_mjx.errors import ConfigError, LongHotError
-from longhot_mjx.evaluation.evaluate import POOL_EPISODES, RECORD_KEYS
 from longhot_mjx.evaluation.htp import (
     HTPSetup,
     evaluate_htp_episodes,
@@ -50,6 +49,7 @@ from longhot_mjx.evaluation.htp import (
     make_setup,
 )
 from longhot_mjx.evaluation.htp_step import init_batch, step_batch
+from longhot_mjx.evaluation.rollout import POOL_EPISODES, RECORD_KEYS
 from longhot_mjx.evaluation.video import VIDEO_FPS, VIDEO_SIZE, check_video_request
 from longhot_mjx.scenes import objects
 from longhot_mjx.scenes.floorplan import FloorPlan

@@ -28,7 +28,7 @@ from longhot_mjx import provenance
 from longhot_mjx.env.metrics import mean_ci95
 from longhot_mjx.env.objectnav import METRIC_NAMES, ObjectNavEnv, near_start
 from longhot_mjx.env.pool import EpisodePool, build_pool
-from longhot_mjx.evaluation.evaluate import batch_schedule
+from longhot_mjx.evaluation.rollout import batch_schedule
 
 #: Aggregated metrics of an object-nav evaluation (each record holds all of `METRIC_NAMES`).
 NAV_TABLE = ("success", "spl")

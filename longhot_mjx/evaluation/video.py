@@ -1,7 +1,7 @@
 """Episode videos of an evaluation (`longhot evaluate --video V`): a jitted recording, then host frames.
 
 The first V episodes of the set are run again in exactly the batches, worlds and keys of the evaluation
-(`evaluate.batch_schedule`, `evaluate.make_rollout`, `evaluate.rollout_step`), so the policy acts on the
+(`rollout.batch_schedule`, `rollout.make_rollout`, `rollout.rollout_step`), so the policy acts on the
 same observations and takes the same actions, and the recorded episodes end with the evaluation's
 metrics. The recording loop (a `lax.while_loop`, like the evaluation's) keeps only the `WorldState` of
 each recorded world after every step, in buffers of T + 1 states preallocated on the device (about
@@ -37,8 +37,8 @@ from longhot_mjx.env.pool import EpisodePool  # noqa: E402
 from longhot_mjx.env.rules import DELIVERED, HELD, WorldState  # noqa: E402
 from longhot_mjx.env.wrappers import VmapWrapper  # noqa: E402
 from longhot_mjx.errors import LongHotError  # noqa: E402
-from longhot_mjx.evaluation.evaluate import RECORD_KEYS, batch_schedule, make_rollout, rollout_step  # noqa: E402
 from longhot_mjx.evaluation.methods import Policy  # noqa: E402
+from longhot_mjx.evaluation.rollout import RECORD_KEYS, batch_schedule, make_rollout, rollout_step  # noqa: E402
 from longhot_mjx.scenes.floorplan import FloorPlan  # noqa: E402
 from longhot_mjx.scenes.occupancy import OccupancyGrid  # noqa: E402
 
@@ -72,11 +72,11 @@ def check_video_request(count: int, num_episodes: int, video_dir: str | os.PathL
 def record_batch(
     env: VmapWrapper, policy: Policy, episodes: jnp.ndarray, key: jax.Array, record: int, max_steps: int
 ) -> tuple[WorldState, dict[str, jnp.ndarray]]:
-    """Run the worlds of pool episodes `episodes` (B,) to the end, as `evaluate.rollout_batch` does.
+    """Run the worlds of pool episodes `episodes` (B,) to the end, as `rollout.rollout_batch` does.
 
     Returns the `WorldState` of the first `record` worlds after 0..`max_steps` steps (arrays with leading
     axes ``(max_steps + 1, record)``; states after the last step of the batch are zeros) and the final
-    metrics of every world (`evaluate.RECORD_KEYS`, each (B,)). Jittable.
+    metrics of every world (`rollout.RECORD_KEYS`, each (B,)). Jittable.
     """
     batch = episodes.shape[0]
     if not 1 <= record <= batch:
@@ -115,7 +115,7 @@ class Trajectory:
       index: the episode's pool index (= its position in the evaluated set).
       episode_id: its id.
       worlds: `WorldState` whose arrays have a leading axis L + 1: the state after 0..L steps.
-      metrics: the recorded rollout's final `evaluate.RECORD_KEYS` (floats), as in the evaluation's records.
+      metrics: the recorded rollout's final `rollout.RECORD_KEYS` (floats), as in the evaluation's records.
       env_config: the task it ran under (with the policy's overrides, e.g. a checkpoint's depth clip).
     """
 
