@@ -8,16 +8,14 @@ import numpy as np
 import pytest
 
 from longhot_mjx.errors import SceneGenerationError
+from longhot_mjx.scenes.apartments import ApartmentConfig, ApartmentGenerator, TinyGenerator
 from longhot_mjx.scenes.floorplan import (
     AGENT_RADIUS,
     GENERATOR_VERSION,
     MIN_DOOR_WIDTH,
     WALL_HEIGHT,
     WALL_THICKNESS,
-    ApartmentConfig,
-    ApartmentGenerator,
     FloorPlan,
-    TinyGenerator,
 )
 from longhot_mjx.scenes.splits import SPLITS, load_grid, load_plan
 

@@ -27,8 +27,8 @@ from longhot_mjx.env.collision import analytic_collides
 from longhot_mjx.env.config import TURN_LEFT, EnvConfig
 from longhot_mjx.env.observations import odometry
 from longhot_mjx.render import raycast
+from longhot_mjx.scenes.apartments import TinyGenerator
 from longhot_mjx.scenes.camera import CameraConfig
-from longhot_mjx.scenes.floorplan import TinyGenerator
 from longhot_mjx.scenes.occupancy import OccupancyGrid
 
 CELL = 0.1

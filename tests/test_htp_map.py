@@ -15,8 +15,9 @@ from longhot_mjx.agents.htp import mapping
 from longhot_mjx.agents.htp.mapping import FREE, OCCUPIED, UNKNOWN, ExploredMap, MapConfig, MapWindow
 from longhot_mjx.env.observations import odometry as env_odometry
 from longhot_mjx.render import raycast
+from longhot_mjx.scenes.apartments import TinyGenerator
 from longhot_mjx.scenes.camera import CAMERA_HEIGHT, CEILING_HEIGHT, CameraConfig
-from longhot_mjx.scenes.floorplan import AGENT_RADIUS, TinyGenerator
+from longhot_mjx.scenes.floorplan import AGENT_RADIUS
 from longhot_mjx.scenes.occupancy import OccupancyGrid, box_distances
 
 CELL = 0.1

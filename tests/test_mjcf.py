@@ -16,7 +16,8 @@ from longhot_mjx.scenes import (  # noqa: E402
     mjcf,
     objects,
 )
-from longhot_mjx.scenes.floorplan import AGENT_RADIUS, FAMILIES  # noqa: E402
+from longhot_mjx.scenes.apartments import FAMILIES
+from longhot_mjx.scenes.floorplan import AGENT_RADIUS  # noqa: E402
 from longhot_mjx.scenes.occupancy import box_distances  # noqa: E402
 from longhot_mjx.scenes.splits import SPLITS, load_plan  # noqa: E402
 

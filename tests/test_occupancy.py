@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from longhot_mjx.scenes.floorplan import AGENT_RADIUS, GENERATOR_VERSION, FloorPlan, TinyGenerator
+from longhot_mjx.scenes.apartments import TinyGenerator
+from longhot_mjx.scenes.floorplan import AGENT_RADIUS, GENERATOR_VERSION, FloorPlan
 from longhot_mjx.scenes.occupancy import OccupancyGrid, box_distances
 from longhot_mjx.scenes.splits import load_grid, load_plan
 

@@ -12,6 +12,7 @@ import pytest
 
 from longhot_mjx.render import raycast
 from longhot_mjx.scenes import objects
+from longhot_mjx.scenes.apartments import TinyGenerator
 from longhot_mjx.scenes.camera import (
     CAMERA_HEIGHT,
     CEILING_HEIGHT,
@@ -19,7 +20,6 @@ from longhot_mjx.scenes.camera import (
     LIGHT_DIFFUSE,
     CameraConfig,
 )
-from longhot_mjx.scenes.floorplan import TinyGenerator
 from longhot_mjx.scenes.splits import load_grid, load_plan
 
 H = CAMERA_HEIGHT

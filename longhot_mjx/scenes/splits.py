@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import functools
 
-from longhot_mjx.scenes.floorplan import ApartmentGenerator, FloorPlan, TinyGenerator
+from longhot_mjx.scenes.apartments import ApartmentGenerator, TinyGenerator
+from longhot_mjx.scenes.floorplan import FloorPlan
 from longhot_mjx.scenes.occupancy import OccupancyGrid
 
 #: split -> (scene family, seeds). Standard seeds are disjoint ranges; large scenes are a family of their own.
