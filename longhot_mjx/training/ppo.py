@@ -25,7 +25,7 @@ chosen at random, to each minibatch. The draw and every other random number depe
 a run on several devices follows the same trajectory as on one (up to the order of floating-point sums).
 
 Host code: `train`, `load_train_config`, `load_task_config`, `build_env`. Jittable: `init`, `update`,
-`train_scan`.
+`train_scan`. The minibatches and their gradients are `training.minibatch`'s, the loss `training.losses`'.
 """
 
 from __future__ import annotations
@@ -53,7 +53,8 @@ from longhot_mjx.env.objectnav import ObjectNavConfig, ObjectNavEnv
 from longhot_mjx.env.transport import TransportEnv
 from longhot_mjx.env.wrappers import make_batched_env
 from longhot_mjx.errors import ConfigError
-from longhot_mjx.training.losses import categorical_log_prob, gae, ppo_loss
+from longhot_mjx.training.losses import categorical_log_prob, gae
+from longhot_mjx.training.minibatch import minibatch_grad_fn, select_minibatch, world_groups
 
 
 @dataclasses.dataclass(frozen=True)
@@ -250,20 +251,6 @@ def make_optimizer(config: TrainConfig) -> optax.GradientTransformation:
     return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), optax.adam(lr, eps=config.adam_eps))
 
 
-def world_groups(key: jax.Array, num_envs: int, num_minibatches: int) -> jnp.ndarray:
-    """int32 (num_envs // num_minibatches, num_minibatches): entry [g, j] is the member of world group g
-    (worlds g*M .. g*M+M-1, M = num_minibatches) that goes to minibatch j; each row a random permutation."""
-    u = jax.random.uniform(key, (num_envs // num_minibatches, num_minibatches))
-    return jnp.argsort(u, axis=1).astype(jnp.int32)
-
-
-def _select_minibatch(x: jnp.ndarray, members: jnp.ndarray, axis: int) -> jnp.ndarray:
-    """Worlds `g*M + members[g]` of `x` along `axis` (B = G*M there): shape with B replaced by G."""
-    g = members.shape[0]
-    xr = x.reshape(x.shape[:axis] + (g, x.shape[axis] // g) + x.shape[axis + 1 :])
-    return jax.vmap(lambda xg, i: jnp.take(xg, i, axis=axis), in_axes=(axis, 0), out_axes=axis)(xr, members)
-
-
 def _check_devices(config: TrainConfig, devices: Sequence[jax.Device] | None) -> list[jax.Device]:
     devices = list(jax.local_devices() if devices is None else devices)
     if not devices:
@@ -344,65 +331,14 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
         )
         return runner, tr
 
-    k_micro = config.grad_microbatches
-
-    def loss_fn(params, carry0, batch: Transition, adv, ret, clip_eps):
-        _, logits, values = net.apply(params, carry0, batch.obs, batch.resets)
-        return ppo_loss(
-            logits,
-            values,
-            batch.action,
-            batch.log_prob,
-            batch.value,
-            adv,
-            ret,
-            clip_eps,
-            config.vf_coef,
-            config.ent_coef,
-            config.clip_value,
-            config.normalize_advantages and k_micro == 1,
-        )
-
-    value_and_grad = jax.value_and_grad(loss_fn, has_aux=True)
-
-    def grad_fn(params, carry0, batch: Transition, adv, ret, clip_eps):
-        """`value_and_grad` of the minibatch (G worlds on axis 1, carry0 on axis 0), as the mean over
-        `grad_microbatches` slices of worlds c, c + k, c + 2k, ... (each device keeps its own worlds)."""
-        if k_micro == 1:
-            return value_and_grad(params, carry0, batch, adv, ret, clip_eps)
-        if config.normalize_advantages:
-            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-
-        def part(x: jnp.ndarray, c: jnp.ndarray, axis: int) -> jnp.ndarray:
-            g = x.shape[axis]
-            x = x.reshape(x.shape[:axis] + (g // k_micro, k_micro) + x.shape[axis + 1 :])
-            return jnp.take(x, c, axis=axis + 1)
-
-        def micro(total, c):
-            out = value_and_grad(
-                params,
-                jax.tree.map(lambda x: part(x, c, 0), carry0),
-                jax.tree.map(lambda x: part(x, c, 1), batch),
-                part(adv, c, 1),
-                part(ret, c, 1),
-                clip_eps,
-            )
-            return jax.tree.map(jnp.add, total, out), None
-
-        zero = jax.tree.map(
-            lambda x: jnp.zeros(x.shape, x.dtype),
-            jax.eval_shape(
-                value_and_grad,
-                params,
-                jax.tree.map(lambda x: part(x, 0, 0), carry0),
-                jax.tree.map(lambda x: part(x, 0, 1), batch),
-                part(adv, 0, 1),
-                part(ret, 0, 1),
-                clip_eps,
-            ),
-        )
-        total, _ = jax.lax.scan(micro, zero, jnp.arange(k_micro))
-        return jax.tree.map(lambda x: x / k_micro, total)
+    grad_fn = minibatch_grad_fn(
+        net.apply,
+        vf_coef=config.vf_coef,
+        ent_coef=config.ent_coef,
+        clip_value=config.clip_value,
+        normalize_advantages=config.normalize_advantages,
+        grad_microbatches=config.grad_microbatches,
+    )
 
     def update(benv: Env, runner: RunnerState) -> tuple[RunnerState, dict[str, jnp.ndarray]]:
         carry0 = runner.carry
@@ -424,10 +360,10 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
             def minibatch(state, j):
                 params, opt_state = state
                 sel = members[:, j]
-                take = lambda x: _select_minibatch(x, sel, axis=1)  # noqa: E731
+                take = lambda x: select_minibatch(x, sel, axis=1)  # noqa: E731
                 (loss, aux), grads = grad_fn(
                     params,
-                    _select_minibatch(carry0, sel, axis=0),
+                    select_minibatch(carry0, sel, axis=0),
                     jax.tree.map(take, traj),
                     take(adv),
                     take(ret),
