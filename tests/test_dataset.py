@@ -137,7 +137,7 @@ def test_malformed_episode_fields(saved, edit, match):
         (lambda d: d.update(count="4"), "header field 'count' must be int"),
         (lambda d: d.update(extra=1), "header field 'extra' is not a dataset field"),
         (lambda d: d.update(format_version=2), "header field 'format_version'"),
-        (lambda d: d.update(generator_version="0"), "episodes of generator version '0', not this code's"),
+        (lambda d: d.update(generator_version="0"), "field 'generator_version' '0' is not this code's"),
         (lambda d: d.update(count=5), "header count 5 but 4 episodes"),
         (lambda d: d.update(level="hard"), r"episode index 0 \(test-default-k4-s5-000000\): field 'level'"),
         (lambda d: d["episodes"].__setitem__(3, d["episodes"][0]), "episode index 3: field 'episode_id'"),
@@ -203,8 +203,8 @@ def test_a_version_1_file_says_how_to_make_it_again(saved):
     _write_doc(saved, doc)
     with pytest.raises(
         EpisodeError,
-        match=r"generator version '1'.*exact geodesics.*`longhot generate --split test --level default "
-        r"--episodes 4 --objects 4 --seed 5 --out DIR`",
+        match=r"'generator_version' '1' is not.*exact geodesics.*`longhot generate --split test "
+        r"--level default --episodes 4 --objects 4 --seed 5 --out DIR`",
     ):
         D.load_dataset(saved, validate=False)
 

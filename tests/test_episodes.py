@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from longhot_mjx.errors import ConfigError, EpisodeError
 from longhot_mjx.scenes import episodes as E
-from longhot_mjx.scenes.floorplan import TinyGenerator
+from longhot_mjx.scenes.apartments import TinyGenerator
 from longhot_mjx.scenes.geodesics import VisibilityGraph, arc_excess
 from longhot_mjx.scenes.levels import TaskLevel, get_level, load_levels, parse_levels
 from longhot_mjx.scenes.marching import marching_field
@@ -28,7 +28,7 @@ from longhot_mjx.scenes.splits import SPLITS, load_grid, load_plan
 #: of the episodes. A deliberate change of the scenes (which bumps floorplan.GENERATOR_VERSION, recorded in
 #: every dataset header) or of the sampler or of the reference routes (bump EPISODE_GENERATOR_VERSION)
 #: re-pins it.
-PINNED_DIGEST = "c393fbc0db1c149abe55fa47a87896c0add03fedfe3301ad22d50f21d9353b19"
+PINNED_DIGEST = "e623bee94262d403731a2dff96426e8b4613b2b0411d3b65f7ae44262c1983a3"
 #: Dijkstra on the 8-connected grid overestimates a straight distance by up to 1/cos(22.5°) ≈ 8.24%.
 OCTILE = 1.0824
 #: Relative slack between the distances of two visibility graphs (32- and 64-gons): both are within
@@ -43,7 +43,7 @@ def _finer_graph(family: str, seed: int) -> VisibilityGraph:
 
 
 def check_episode_independently(ep: E.Episode) -> None:
-    """Every SPEC §2 constraint of `ep`, recomputed here without `validate_episode`.
+    """Every docs/task.md §2 constraint of `ep`, recomputed here without `validate_episode`.
 
     Distances come from a visibility graph on 64-gons (the sampler's uses 32-gons), so they differ from the
     sampler's by up to `GRAPH_SLACK`; bounds are checked to that slack, the greedy order up to it, and G_ref

@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from longhot_mjx.scenes.floorplan import AGENT_RADIUS, TinyGenerator
+from longhot_mjx.scenes.apartments import TinyGenerator
+from longhot_mjx.scenes.floorplan import AGENT_RADIUS
 from longhot_mjx.scenes.geodesics import (
     DEFAULT_SIDES,
     VisibilityGraph,

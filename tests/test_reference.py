@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from longhot_mjx.errors import EpisodeError
-from longhot_mjx.scenes.floorplan import TinyGenerator
+from longhot_mjx.scenes.apartments import TinyGenerator
 from longhot_mjx.scenes.geodesics import VisibilityGraph, segments_blocked
 from longhot_mjx.scenes.reference import (
     REACH,

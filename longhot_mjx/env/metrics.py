@@ -1,8 +1,9 @@
-"""Long-HOT metrics (SPEC §6): per episode in JAX, aggregated with 95% confidence intervals on the host.
+"""Long-HOT metrics (docs/task.md §6): per episode in JAX,
+aggregated with 95% confidence intervals on the host.
 
 Success: all K targets delivered. Progress: fraction delivered. %Picked: fraction picked at least once.
 SPL = Success * min(G_ref / G_pl, 1); PPL = Progress * min(G_ref / G_pl, 1), G_pl the length moved (the
-factor is 1 when G_pl = 0, as min(G_ref / 0, 1) is). SPL-R and PPL-R (an addition, SPEC §6): the same
+factor is 1 when G_pl = 0, as min(G_ref / 0, 1) is). SPL-R and PPL-R (an addition, docs/task.md §6): the same
 against G_ref^R, the route in G_ref's order that only comes within R of each object and of the goal
 (`scenes.reference`; stored with the episode for R = 1.5 m), so that an agent scores 1 only if it is as
 short; the paper's SPL and PPL stay the primary figures.

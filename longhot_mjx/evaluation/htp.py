@@ -1,6 +1,6 @@
 """`longhot evaluate` for HTP: B worlds stepped together on the device, one `HTPAgent` per world on the host.
 
-Host-only. Methods (`HTP_METHODS`), by their two pluggable parts:
+Host-only. Methods (the registry's ``htp`` family, `evaluation.registry`), by their two pluggable parts:
 
   htp-nearest-frontier                              F_O checkpoint (--closeness), object-nav checkpoint
                                                     (--checkpoint, agent kind "objectnav")
@@ -55,16 +55,11 @@ from longhot_mjx.agents.htp.astar import ControllerConfig
 from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.pool import EpisodePool, build_pool
 from longhot_mjx.errors import CheckpointError, ConfigError
-from longhot_mjx.evaluation.evaluate import (
-    POOL_EPISODES,
-    RECORD_KEYS,
-    check_range,
-    pool_chunks,
-    summarize,
-    with_range,
-)
-from longhot_mjx.evaluation.htp_methods import HTP_METHODS, HTPMethod
+from longhot_mjx.evaluation.evaluate import summarize, with_range
+from longhot_mjx.evaluation.htp_methods import HTPMethod
 from longhot_mjx.evaluation.htp_step import CONTROL_ROWS, StepSpec, init_batch, step_controls
+from longhot_mjx.evaluation.registry import htp_method
+from longhot_mjx.evaluation.rollout import POOL_EPISODES, RECORD_KEYS, check_range, pool_chunks
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,9 +85,7 @@ def make_setup(
       ConfigError: an unknown method, or a checkpoint given that the method does not use.
       CheckpointError: a missing checkpoint, or one trained for other images.
     """
-    if name not in HTP_METHODS:
-        raise ConfigError(f"unknown HTP method {name!r}; known: {', '.join(sorted(HTP_METHODS))}")
-    method = HTP_METHODS[name]
+    method = htp_method(name)
     params: dict[str, Any] = {}
     prov: dict[str, Any] = {}
     closeness_config = None
@@ -485,6 +478,7 @@ def _run(
     g_ref = np.asarray(pool.g_ref)
     key = jax.random.PRNGKey(seed)
     t_start = time.perf_counter()
+    env = spec.make_env(pool)  # the jitted steps take it as an argument: the pool is data
 
     n_hosts = 1 if workers is None else len(workers.procs)
     owner = np.arange(b) % n_hosts
@@ -501,7 +495,7 @@ def _run(
     grps = [_Group(slots=p) for p in np.array_split(np.arange(b), min(groups, b)) if len(p)]
     for g in grps:
         idx = jnp.asarray(g.slots, jnp.int32)
-        g.batch, out = init_batch(spec, pool, params, idx, idx + offset)
+        g.batch, out = init_batch(spec, env, params, idx, idx + offset)
         g.flight = (out, np.arange(len(g.slots)))
         for s in g.slots:
             host_of(s).reset(s, colours[s])
@@ -571,7 +565,7 @@ def _run(
                 c = controls[:, g.slots].copy()
                 c[_ROW["active"]] = act
                 t0 = time.perf_counter()
-                g.batch, out = step_controls(spec, pool, params, g.batch, jnp.asarray(c), key)
+                g.batch, out = step_controls(spec, env, params, g.batch, jnp.asarray(c), key)
                 stats.dispatch_seconds += time.perf_counter() - t0
                 stats.device_calls += 1
                 g.flight, g.call = (out, np.flatnonzero(act)), calls
@@ -667,7 +661,6 @@ def evaluate_htp_episodes(
 
 
 __all__ = [
-    "HTP_METHODS",
     "HTPMethod",
     "HTPSetup",
     "RunStats",

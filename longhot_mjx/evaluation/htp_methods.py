@@ -1,4 +1,8 @@
-"""The HTP variants of `longhot evaluate --method htp-*` (no heavy imports: the CLI reads its choices)."""
+"""The HTP variants' two pluggable parts (no heavy imports: the CLI's registry builds them).
+
+Which variants exist, and their names, is the method registry's (`evaluation.registry`, family ``htp``);
+`registry.htp_method(name)` gives the registered variant's `HTPMethod`.
+"""
 
 from __future__ import annotations
 
@@ -24,14 +28,4 @@ class HTPMethod:
         return not self.oracle_closeness
 
 
-HTP_METHODS: dict[str, HTPMethod] = {
-    m.name: m
-    for m in (
-        HTPMethod("htp-nearest-frontier", oracle_closeness=False, colour_nav=False),
-        HTPMethod("htp-nearest-frontier-oracle-closeness", oracle_closeness=True, colour_nav=False),
-        HTPMethod("htp-nearest-frontier-colour-nav", oracle_closeness=False, colour_nav=True),
-        HTPMethod("htp-nearest-frontier-oracle-closeness-colour-nav", oracle_closeness=True, colour_nav=True),
-    )
-}
-
-__all__ = ["HTP_METHODS", "HTPMethod"]
+__all__ = ["HTPMethod"]

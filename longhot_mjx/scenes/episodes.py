@@ -1,4 +1,5 @@
-"""Long-HOT episodes: constrained sampling (SPEC §2), the reference routes (SPEC §6), validation.
+"""Long-HOT episodes: constrained sampling (docs/task.md §2), the reference routes (docs/task.md §6),
+validation.
 
 Host-only (NumPy / scikit-fmm / SciPy); nothing here runs under `jit`.
 
@@ -108,9 +109,9 @@ class Episode:
       targets: float64 ``(K, 2)`` target cylinders.
       target_colors: K distinct indices into `objects.TARGET_PALETTE`.
       container: float64 ``(2,)`` container (yellow cylinder).
-      g_ref: reference path length G_ref (SPEC §6), centre to centre on exact geodesics.
+      g_ref: reference path length G_ref (docs/task.md §6), centre to centre on exact geodesics.
       reference_order: the targets' indices in G_ref's visiting order.
-      g_ref_r: G_ref^R, the shortest route in that order coming within R of each object (SPEC §6).
+      g_ref_r: G_ref^R, the shortest route in that order coming within R of each object (docs/task.md §6).
       generator_version: `EPISODE_GENERATOR_VERSION` of the code that made it.
     """
 

@@ -1,4 +1,5 @@
-"""The reference routes of an episode on exact geodesics: G_ref (SPEC §6) and the reach-aware G_ref^R.
+"""The reference routes of an episode on exact geodesics: G_ref (docs/task.md §6) and the reach-aware
+G_ref^R.
 
 Host-only (NumPy / SciPy). Distances come from `scenes.geodesics.VisibilityGraph`.
 
@@ -7,7 +8,7 @@ summing the geodesic distances between the objects' centres. *Tie rule*: the clo
 least distance; targets whose distances are within `TIE` (a micrometre) of the least count as tied, and
 the lowest index among them wins (so that rounding in the last bits of a distance never flips the order).
 
-G_ref^R (an addition, SPEC §6): PICKUP and DROP act within R (`REACH`, planar distance of centres, so
+G_ref^R (an addition, docs/task.md §6): PICKUP and DROP act within R (`REACH`, planar distance of centres, so
 also through a wall) of an object, so an agent need not walk to the centres. G_ref^R is the length of the
 shortest route from the start that visits, in G_ref's order, a point within R of the container, of each
 target and of the goal: ``min over x_k in A_k of sum_k d(x_{k-1}, x_k)``, ``A_k`` the free points within R
@@ -41,7 +42,7 @@ from scipy.sparse.csgraph import dijkstra
 from longhot_mjx.errors import EpisodeError
 from longhot_mjx.scenes.geodesics import Source, VisibilityGraph, segments_blocked
 
-#: R (m): PICKUP and DROP reach, planar distance of centres (SPEC §4; `EnvConfig.pickup_radius`).
+#: R (m): PICKUP and DROP reach, planar distance of centres (docs/task.md §4; `EnvConfig.pickup_radius`).
 REACH = 1.5
 #: Distances within this (m) of the least count as a tie in G_ref's greedy order (lowest index wins).
 TIE = 1e-6

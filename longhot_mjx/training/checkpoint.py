@@ -1,8 +1,8 @@
-"""Checkpoints of the flat agents: orbax arrays with the run's configs as JSON beside them (host-only).
+"""Checkpoints of the PPO policies (the flat agents and the object-nav policy; host-only), in the folder
+format of `longhot_mjx.checkpoint` that every learned part shares:
 
-A checkpoint is a folder:
-
-  meta.json           {"format": 1, "agent": kind, "step": updates done, "env_steps": int}
+  meta.json           {"format": 1, "agent": kind, "step": updates done, "env_steps": int,
+                       "params_dtype": "float32" or "float16"}
   train_config.json   the full `TrainConfig` (`config.to_dict`)
   env_config.json     the full `EnvConfig` (`ObjectNavConfig` for the objectnav agent)
   params/             orbax: the network parameters
@@ -10,18 +10,20 @@ A checkpoint is a folder:
 
 A *policy-only* checkpoint (`export_policy`, ``longhot export``) drops the optimiser state (Adam's two
 moments, as many arrays again as the parameters, twice over): enough for evaluation and HTP, refused by
-`load_train_state` (a run cannot resume from it). Its meta.json says ``"resumable": false``.
+`load_train_state` (a run cannot resume from it). Its meta.json says ``"resumable": false``. It may store
+its floating-point parameters as float16 (``"params_dtype": "float16"``, ``longhot export --dtype
+float16``): half the size; `load_policy` casts them back to float32, so the network computes as before on
+parameters rounded to float16's 11 significant bits (relative error <= 2**-11).
 
 `save_checkpoint` writes everything into a temporary sibling folder and renames it into place, so a folder
-that exists is complete. `load_policy` rebuilds the network from the folder alone. Nothing is unpickled:
-the configs are JSON, the arrays orbax's tensorstore format. Every problem raises `CheckpointError`.
+that exists is complete. `load_policy` rebuilds the network from the folder alone. Every problem raises
+`CheckpointError`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 import os
 from pathlib import Path
 from typing import Any
@@ -30,22 +32,30 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from longhot_mjx.agents.kinds import AGENT_KINDS, agent_kind
 from longhot_mjx.agents.networks import (
-    KINDS,
     ActorCritic,
     NetworkConfig,
     init_params,
     initial_carry,
     make_network,
 )
-from longhot_mjx.config import config_from_dict, save_config_json, to_dict
+from longhot_mjx.checkpoint import (
+    FORMAT,
+    is_count,
+    open_checkpoint,
+    read_checkpoint_json,
+    restore_arrays,
+    write_checkpoint,
+)
+from longhot_mjx.config import config_from_dict, to_dict
 from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.objectnav import ObjectNavConfig
 from longhot_mjx.errors import CheckpointError, LongHotError
-from longhot_mjx.files import orbax_checkpointer, save_orbax, staged_folder
 from longhot_mjx.training.ppo import RunnerState, TrainConfig, Trainer, make_optimizer
 
-FORMAT = 1
+#: How a checkpoint may store its floating-point parameters (float32: as trained).
+PARAMS_DTYPES = ("float32", "float16")
 
 
 def save_checkpoint(
@@ -55,39 +65,30 @@ def save_checkpoint(
     step: int,
     train_config: TrainConfig,
     env_config: EnvConfig | ObjectNavConfig,
+    params_dtype: str = "float32",
 ) -> Path:
     """Write a checkpoint folder at `path` (replacing one that is there); returns its path.
 
-    `opt_state` None writes a policy-only checkpoint (no ``opt_state/``, ``"resumable": false``).
+    `opt_state` None writes a policy-only checkpoint (no ``opt_state/``, ``"resumable": false``);
+    `params_dtype` "float16" (policy-only checkpoints) stores the float32 parameters rounded to float16.
     """
     path = Path(path).absolute()
-    with staged_folder(path) as tmp:
-        arrays = {"params": params} if opt_state is None else {"params": params, "opt_state": opt_state}
-        save_orbax(tmp, **arrays)
-        save_config_json(train_config, tmp / "train_config.json")
-        save_config_json(env_config, tmp / "env_config.json")
-        meta = {
-            "format": FORMAT,
-            "agent": train_config.agent,
-            "step": int(step),
-            "env_steps": int(step) * train_config.num_envs * train_config.num_steps,
-            "resumable": opt_state is not None,
-        }
-        (tmp / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
-    return path
-
-
-def read_checkpoint_json(path: Path) -> dict[str, Any]:
-    """The JSON object in a checkpoint file; `CheckpointError` if missing or corrupt (host-only)."""
-    if not path.is_file():
-        raise CheckpointError(f"{path.parent}: not a checkpoint, {path.name} is missing")
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise CheckpointError(f"{path}: corrupt checkpoint file ({err})") from err
-    if not isinstance(data, dict):
-        raise CheckpointError(f"{path}: corrupt checkpoint file (expected a JSON object)")
-    return data
+    if params_dtype not in PARAMS_DTYPES:
+        raise CheckpointError(f"params_dtype must be one of {', '.join(PARAMS_DTYPES)}, got {params_dtype!r}")
+    if params_dtype != "float32":
+        if opt_state is not None:
+            raise CheckpointError("only a policy-only checkpoint can store its parameters as float16")
+        params = _to_float16(params)
+    arrays = {"params": params} if opt_state is None else {"params": params, "opt_state": opt_state}
+    meta = {
+        "agent": train_config.agent,
+        "step": int(step),
+        "env_steps": int(step) * train_config.num_envs * train_config.num_steps,
+        "resumable": opt_state is not None,
+        "params_dtype": params_dtype,
+    }
+    configs = {"train_config.json": train_config, "env_config.json": env_config}
+    return write_checkpoint(path, arrays, configs, meta)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,35 +102,36 @@ class CheckpointInfo:
     train_config: TrainConfig
     env_config: EnvConfig | ObjectNavConfig
     resumable: bool = True
+    params_dtype: str = "float32"
 
 
 def read_checkpoint_info(path: str | os.PathLike, kind: str | None = None) -> CheckpointInfo:
     """Read and check the JSON side of a checkpoint (`kind`: the agent it must hold, if given)."""
-    path = Path(path).absolute()
-    if not path.is_dir():
-        raise CheckpointError(f"{path}: no checkpoint folder there")
-    if not (path / "params").is_dir():
-        raise CheckpointError(f"{path}: not a complete checkpoint, params/ is missing")
-    meta = read_checkpoint_json(path / "meta.json")
+    path, meta = open_checkpoint(
+        path, "agent", kind, known=AGENT_KINDS, other_hint="HTP's F_O goes to --closeness"
+    )
+    agent = meta["agent"]
     resumable = meta.get("resumable", True)
     if not isinstance(resumable, bool):
         raise CheckpointError(f"{path}/meta.json: resumable must be true or false, got {resumable!r}")
+    params_dtype = meta.get("params_dtype", "float32")
+    if not isinstance(params_dtype, str) or params_dtype not in PARAMS_DTYPES:
+        raise CheckpointError(
+            f"{path}/meta.json: params_dtype must be one of {', '.join(PARAMS_DTYPES)}, got {params_dtype!r}"
+        )
+    if resumable and params_dtype != "float32":
+        raise CheckpointError(f"{path}/meta.json: a resumable checkpoint stores float32 parameters")
+    if "env_steps" in meta and not is_count(meta["env_steps"]):
+        raise CheckpointError(
+            f"{path}/meta.json: env_steps must be a non-negative integer, got {meta['env_steps']!r}"
+        )
     if resumable and not (path / "opt_state").is_dir():
         raise CheckpointError(f"{path}: not a complete checkpoint, opt_state/ is missing")
-    if meta.get("format") != FORMAT:
-        raise CheckpointError(
-            f"{path}: checkpoint format {meta.get('format')!r}, this version reads {FORMAT}"
-        )
-    agent = meta.get("agent")
-    if agent not in KINDS:
-        raise CheckpointError(f"{path}/meta.json: unknown agent {agent!r}; known: {', '.join(KINDS)}")
-    if kind is not None and agent != kind:
-        raise CheckpointError(f"{path}: checkpoint holds a {agent!r} agent, not {kind!r}")
     try:
         train = config_from_dict(
             TrainConfig, read_checkpoint_json(path / "train_config.json"), str(path / "train_config.json")
         )
-        env_cls = ObjectNavConfig if agent == "objectnav" else EnvConfig
+        env_cls = agent_kind(agent).task.config_class
         env = config_from_dict(
             env_cls, read_checkpoint_json(path / "env_config.json"), str(path / "env_config.json")
         )
@@ -139,39 +141,35 @@ def read_checkpoint_info(path: str | os.PathLike, kind: str | None = None) -> Ch
         raise CheckpointError(
             f"{path}: meta.json says agent {agent!r}, train_config.json says {train.agent!r}"
         )
-    step = meta.get("step")
-    if not isinstance(step, int) or step < 0:
-        raise CheckpointError(f"{path}/meta.json: step must be a non-negative integer, got {step!r}")
-    return CheckpointInfo(path, agent, step, int(meta.get("env_steps", 0)), train, env, resumable)
-
-
-def restore_arrays(path: Path, target: Any) -> Any:
-    """The orbax pytree at `path`, checked against `target`'s structure, shapes and dtypes (host-only).
-
-    The arrays land on this process's first device whatever devices wrote them, so a checkpoint saved on
-    a GPU (or over several devices) loads on a CPU and the other way round.
-    """
-    device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
-    abstract = jax.tree.map(
-        lambda x: jax.ShapeDtypeStruct(jnp.shape(x), jnp.result_type(x), sharding=device), target
+    return CheckpointInfo(
+        path, agent, meta["step"], int(meta.get("env_steps", 0)), train, env, resumable, params_dtype
     )
-    try:
-        restored = orbax_checkpointer().restore(path, abstract)
-    except Exception as err:  # orbax raises many kinds for unreadable or mismatched arrays
-        raise CheckpointError(
-            f"{path}: corrupt or mismatched checkpoint arrays ({type(err).__name__}: {err})"
-        ) from err
-    shapes = lambda t: jax.tree.map(lambda x: (tuple(jnp.shape(x)), str(jnp.result_type(x))), t)  # noqa: E731
-    if jax.tree.structure(restored) != jax.tree.structure(target) or shapes(restored) != shapes(target):
-        raise CheckpointError(f"{path}: checkpoint arrays do not match the network of its config")
-    return restored
 
 
 def _param_template(info: CheckpointInfo) -> Any:
+    """Shapes and dtypes of the network's parameters as the checkpoint stores them."""
     net = info.train_config.network
-    return jax.eval_shape(
+    template = jax.eval_shape(
         lambda k: init_params(info.agent, net, info.env_config, k)[1], jax.random.PRNGKey(0)
     )
+    return _to_float16(template) if info.params_dtype == "float16" else template
+
+
+def _to_float16(tree: Any) -> Any:
+    """float32 leaves (arrays or shape structs) as float16; others unchanged. Raises `CheckpointError` for
+    values beyond float16's range."""
+
+    def cast(x: Any) -> Any:
+        if jnp.result_type(x) != jnp.float32:
+            return x
+        if isinstance(x, jax.ShapeDtypeStruct):
+            return jax.ShapeDtypeStruct(x.shape, jnp.float16)
+        x = np.asarray(x)
+        if np.abs(x).max(initial=0.0) > np.finfo(np.float16).max:
+            raise CheckpointError("a parameter exceeds float16's range; export it as float32")
+        return x.astype(np.float16)
+
+    return jax.tree.map(cast, tree)
 
 
 def load_train_state(path: str | os.PathLike, kind: str | None = None) -> tuple[CheckpointInfo, Any, Any]:
@@ -229,16 +227,72 @@ def load_policy(path: str | os.PathLike, kind: str | None = None) -> LoadedPolic
     """Rebuild the agent of the checkpoint at `path` from the folder alone (`kind`: expected agent)."""
     info = read_checkpoint_info(path, kind)
     params = restore_arrays(info.path / "params", _param_template(info))
+    if info.params_dtype != "float32":
+        params = jax.tree.map(lambda x: x.astype(jnp.float32) if x.dtype == jnp.float16 else x, params)
     return LoadedPolicy(info, make_network(info.agent, info.train_config.network), params)
 
 
-def export_policy(src: str | os.PathLike, dst: str | os.PathLike) -> Path:
-    """Write the policy-only checkpoint of checkpoint `src` to `dst` (same parameters, step and configs)."""
-    pol = load_policy(src)
-    info = pol.info
+#: What a policy-only checkpoint folder holds (the only folder `export_policy(force=True)` replaces).
+EXPORT_ENTRIES = frozenset({"meta.json", "train_config.json", "env_config.json", "params"})
+
+
+def is_policy_export(path: str | os.PathLike) -> bool:
+    """Whether the folder `path` is a policy-only checkpoint and holds nothing else."""
+    path = Path(path)
+    try:
+        entries = {p.name for p in path.iterdir()}
+        meta = read_checkpoint_json(path / "meta.json")
+    except (OSError, CheckpointError):
+        return False
+    return (
+        entries <= EXPORT_ENTRIES
+        and meta.get("format") == FORMAT
+        and meta.get("agent") in AGENT_KINDS
+        and meta.get("resumable") is False
+    )
+
+
+def check_export_target(src: Path, dst: str | os.PathLike, force: bool = False) -> Path:
+    """Refuse an export to `dst` that would delete or change anything but a previous export.
+
+    `dst` may not be, hold or lie inside the checkpoint `src`; an existing `dst` must be an empty folder,
+    or with `force` a previous policy-only export (`is_policy_export`). Raises `CheckpointError`.
+    """
+    src, dst = Path(src).resolve(), Path(dst).resolve()
+    if dst == src or dst in src.parents:
+        raise CheckpointError(f"--out {dst} is or holds the checkpoint {src}; choose another folder")
+    if src in dst.parents:
+        raise CheckpointError(f"--out {dst} lies inside the checkpoint {src}; choose another folder")
+    if dst.exists() and not dst.is_dir():
+        raise CheckpointError(f"--out {dst} is a file, not a folder")
+    if dst.is_dir() and any(dst.iterdir()):
+        if not force:
+            raise CheckpointError(
+                f"--out {dst} is not empty; choose a new folder (--force replaces a previous export)"
+            )
+        if not is_policy_export(dst):
+            raise CheckpointError(
+                f"--out {dst} is not a previous policy-only export (its meta.json and files say otherwise); "
+                "--force replaces only those"
+            )
+    return dst
+
+
+def export_policy(
+    src: str | os.PathLike, dst: str | os.PathLike, params_dtype: str = "float32", force: bool = False
+) -> Path:
+    """Write the policy-only checkpoint of checkpoint `src` to `dst` (same parameters, step and configs;
+    `params_dtype` "float16" rounds the parameters to float16 for half the size).
+
+    Refuses a `dst` that is not empty (with `force`: unless it is a previous export) and one that is,
+    holds or lies inside `src` (`check_export_target`), before reading any array.
+    """
+    info = read_checkpoint_info(src)
     if Path(dst).absolute() == info.path:
         raise CheckpointError(f"{info.path}: export onto the checkpoint itself; choose another folder")
-    return save_checkpoint(dst, pol.params, None, info.step, info.train_config, info.env_config)
+    check_export_target(info.path, dst, force)
+    pol = load_policy(src)
+    return save_checkpoint(dst, pol.params, None, info.step, info.train_config, info.env_config, params_dtype)
 
 
 def save_runner(
@@ -253,23 +307,34 @@ def save_runner(
     )
 
 
-def resume_runner(trainer: Trainer, rng: jax.Array, path: str | os.PathLike) -> RunnerState:
+def resume_runner(
+    trainer: Trainer,
+    rng: jax.Array,
+    path: str | os.PathLike,
+    loaded: tuple[CheckpointInfo, Any, Any] | None = None,
+) -> RunnerState:
     """`trainer.init(rng)` continued from a checkpoint: its params, optimiser state and update count.
 
-    The worlds start fresh episodes (env states and GRU carries are not saved). Raises `CheckpointError`
-    if the checkpoint's train config differs from the trainer's, naming the keys that differ.
+    `loaded`: the checkpoint's `load_train_state` if already read. The worlds start fresh episodes (env
+    states and GRU carries are not saved). Raises `CheckpointError` if the checkpoint's train config
+    differs from the trainer's, naming the keys that differ.
     """
-    info, params, opt_state = load_train_state(path, trainer.config.agent)
-    if info.train_config != trainer.config:
-        a, b = _flat(to_dict(info.train_config)), _flat(to_dict(trainer.config))
-        keys = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
-        raise CheckpointError(f"{info.path}: trained with another config; differing keys: {', '.join(keys)}")
+    info, params, opt_state = loaded if loaded is not None else load_train_state(path, trainer.config.agent)
+    check_same_config(info, trainer.config)
     runner = trainer.init(rng)
     # Host copies go in: `place` lays them out over every device of every process (a run over several
     # processes cannot move this process's device arrays onto the others' devices).
     params, opt_state = jax.device_get((params, opt_state))
     runner = runner.replace(params=params, opt_state=opt_state, update=np.asarray(info.step, np.int32))
     return trainer.place(runner)
+
+
+def check_same_config(info: CheckpointInfo, config: TrainConfig) -> None:
+    """`CheckpointError` naming the differing keys if the checkpoint was trained with another config."""
+    if info.train_config != config:
+        a, b = _flat(to_dict(info.train_config)), _flat(to_dict(config))
+        keys = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+        raise CheckpointError(f"{info.path}: trained with another config; differing keys: {', '.join(keys)}")
 
 
 def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:

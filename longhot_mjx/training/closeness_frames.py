@@ -6,21 +6,21 @@ agent pose. With probability `near_fraction` the pose is near an object still in
 uniform in [near_min, near_max] m, yaw facing the object within +-`yaw_jitter_deg`), else uniform over the
 episode's navigable cells with a uniform yaw; candidate positions off the navigable grid are redrawn
 (`tries` per frame, falling back to a uniform pose, then to the episode's start). The frame is rendered by
-the environment's in-jit ray caster (`render.pooled.render_scene` + `render.raycast.render`), so F_O
+the environment's in-jit ray caster (`env.render.render_scene` + `render.raycast.render`), so F_O
 sees exactly what the policies see.
 
 Labels (`closeness_label`): ``max(1 - d / 5, 0)`` for an object in the scene that the frame shows, 0 for
 every other output. Choices left open by the paper ("d is the true distance to the object"):
 
 * d is the **planar Euclidean** distance from the agent to the object's centre (``distance: euclidean``,
-  default), the measure of the pickup rule (SPEC §4), so F_O^th = 0.7 <=> d <= 1.5 m = R means "within
+  default), the measure of the pickup rule (docs/task.md §4), so F_O^th = 0.7 <=> d <= 1.5 m = R means "within
   pickup range" exactly. A geodesic d (``distance: geodesic``, from the pool's distance fields) differs
   only where the straight line is blocked by something lower than the camera (furniture), a difference the
   image barely shows and the pickup rule ignores.
 * "Invisible" means not shown: an object is *seen* when at least `min_visible_pixels` pixels of the frame
   show its surface within `max_depth` (the renderer's class image names targets, container and goal; a
   target pixel is assigned to the target whose cylinder contains the pixel's back-projected hit point).
-  Out of view, occluded by walls or furniture, or beyond 5 m all give 0 (SPEC §7's "found").
+  Out of view, occluded by walls or furniture, or beyond 5 m all give 0 (docs/task.md §7's "found").
 
 Used by `training.supervised` (training and evaluation frames) and `evaluation.htp_step` (the oracle
 closeness, `frame_at`). All functions here are jittable.
@@ -39,12 +39,12 @@ from flax import struct
 from longhot_mjx.agents.htp.closeness import NUM_OUTPUTS, closeness_label
 from longhot_mjx.env.objectnav import object_distances, object_positions, object_slots
 from longhot_mjx.env.pool import FAR, EpisodePool
+from longhot_mjx.env.render import render_scene
 from longhot_mjx.env.rules import DELIVERED, IN_SCENE, initial_world, wrap_angle
 from longhot_mjx.errors import EpisodeError
 from longhot_mjx.render import raycast
-from longhot_mjx.render.camera import CameraConfig
-from longhot_mjx.render.pooled import render_scene
 from longhot_mjx.scenes import objects
+from longhot_mjx.scenes.camera import CameraConfig
 
 #: Slack (m) beyond the cylinder radius within which a target pixel's hit point is assigned to a target.
 HIT_TOLERANCE = 0.05

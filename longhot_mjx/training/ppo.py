@@ -11,10 +11,11 @@
   train_scan(rng)                               every update inside one `lax.scan` (no host logging)
 
 Per-update metrics (float32 scalars): ``episodes`` finished in the rollout, their mean ``episode_return``
-and every entry of the env's ``info["episode_metrics"]`` (``success`` ... of SPEC §6 for transport),
-``env_steps`` so far, the loss terms, and, from `train`, ``steps_per_second``. The learning rate and the
-clip range decay linearly to zero over ``total_env_steps`` when ``anneal_lr`` / ``anneal_clip`` are set
-(MultiON's linear decays).
+and every entry of the env's ``info["episode_metrics"]`` (``success`` ... of docs/task.md §6 for
+transport), the mean per step of each reward term (``reward/<term>``), the fraction of each action
+(``action_frac/<id>``), ``env_steps`` so far, the loss terms, and, from `train`, ``steps_per_second``.
+The learning rate and the clip range decay linearly to zero over ``total_env_steps`` when ``anneal_lr`` /
+``anneal_clip`` are set (MultiON's linear decays).
 
 Data parallelism: `make_train(config, env, devices)` lays the worlds (and everything per world: env state,
 GRU carry, rollout) out along one mesh axis over `devices` (default: every local device) and replicates the
@@ -24,7 +25,7 @@ chosen at random, to each minibatch. The draw and every other random number depe
 a run on several devices follows the same trajectory as on one (up to the order of floating-point sums).
 
 Host code: `train`, `load_train_config`, `load_task_config`, `build_env`. Jittable: `init`, `update`,
-`train_scan`.
+`train_scan`. The minibatches and their gradients are `training.minibatch`'s, the loss `training.losses`'.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ import functools
 import os
 import time
 from collections.abc import Callable, Iterable, Sequence
-from typing import Any, Literal
+from typing import Any
 
 import flax.linen as nn
 import jax
@@ -45,20 +46,24 @@ from brax.envs.base import Env, State
 from flax import struct
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from longhot_mjx.agents.networks import KINDS, NetworkConfig, check_env_for_kind, initial_carry, make_network
-from longhot_mjx.env.config import EnvConfig, load_env_config
-from longhot_mjx.env.objectnav import ObjectNavConfig, ObjectNavEnv, load_objectnav_config
+from longhot_mjx.agents.kinds import AGENT_KINDS, agent_kind
+from longhot_mjx.agents.networks import NetworkConfig, initial_carry, make_network
+from longhot_mjx.env.config import EnvConfig
+from longhot_mjx.env.objectnav import ObjectNavConfig, ObjectNavEnv
 from longhot_mjx.env.transport import TransportEnv
 from longhot_mjx.env.wrappers import make_batched_env
 from longhot_mjx.errors import ConfigError
-from longhot_mjx.training.losses import categorical_log_prob, gae, ppo_loss
+from longhot_mjx.training.losses import categorical_log_prob, gae
+from longhot_mjx.training.minibatch import minibatch_grad_fn, select_minibatch, world_groups
 
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
-    """Recurrent PPO run: agent, task source and hyper-parameters (MultiON's values, SPEC §7, as defaults)."""
+    """Recurrent PPO run: agent, task source and hyper-parameters
+    (MultiON's values, docs/task.md §7, as defaults)."""
 
-    agent: Literal["nomap", "oraclemap_occ", "oraclemap_occ_obj", "objectnav"] = "nomap"
+    #: A registered agent kind (`agents.kinds`): nomap, oraclemap_occ, oraclemap_occ_obj, objectnav, ...
+    agent: str = "nomap"
     network: NetworkConfig = dataclasses.field(default_factory=NetworkConfig)
     #: Env config YAML (None: the packaged configs/env/transport.yaml, or objectnav.yaml for the objectnav
     #: agent) and dotted overrides on top of it.
@@ -98,6 +103,8 @@ class TrainConfig:
     grad_microbatches: int = 1
 
     def __post_init__(self) -> None:
+        if self.agent not in AGENT_KINDS:
+            raise ValueError(f"agent must be one of {', '.join(AGENT_KINDS)}, got {self.agent!r}")
         names = ("num_envs", "num_steps", "total_env_steps", "update_epochs", "num_minibatches")
         for name in (*names, "grad_microbatches"):
             if getattr(self, name) <= 0:
@@ -172,6 +179,8 @@ class Transition:
     done: jnp.ndarray
     episode_return: jnp.ndarray
     episode_metrics: dict[str, jnp.ndarray]
+    #: The env's per-step reward terms (``reward/<term>`` of ``state.metrics``).
+    reward_terms: dict[str, jnp.ndarray]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -187,15 +196,15 @@ class Trainer:
     #: The devices the worlds are split over and the layout of a `RunnerState` on them.
     devices: tuple[jax.Device, ...] = ()
     runner_sharding: Any = None
-    #: The jitted update taking (pool, runner) and the episode pool on the devices (`update_memory`).
+    #: The jitted update taking (batched env, runner) and that env on the devices (`update_memory`).
     update_program: Any = None
-    pool: Any = None
+    env_arg: Any = None
 
     def update_memory(self) -> dict[str, int]:
         """XLA's memory analysis of the compiled `update` in bytes: ``arguments``, ``outputs`` and
         ``temporaries`` (compiles without running; host)."""
         runner = jax.eval_shape(self.init, jax.random.PRNGKey(0))
-        stats = self.update_program.lower(self.pool, runner).compile().memory_analysis()
+        stats = self.update_program.lower(self.env_arg, runner).compile().memory_analysis()
         return {
             "arguments": int(stats.argument_size_in_bytes),
             "outputs": int(stats.output_size_in_bytes),
@@ -242,20 +251,6 @@ def make_optimizer(config: TrainConfig) -> optax.GradientTransformation:
     return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), optax.adam(lr, eps=config.adam_eps))
 
 
-def world_groups(key: jax.Array, num_envs: int, num_minibatches: int) -> jnp.ndarray:
-    """int32 (num_envs // num_minibatches, num_minibatches): entry [g, j] is the member of world group g
-    (worlds g*M .. g*M+M-1, M = num_minibatches) that goes to minibatch j; each row a random permutation."""
-    u = jax.random.uniform(key, (num_envs // num_minibatches, num_minibatches))
-    return jnp.argsort(u, axis=1).astype(jnp.int32)
-
-
-def _select_minibatch(x: jnp.ndarray, members: jnp.ndarray, axis: int) -> jnp.ndarray:
-    """Worlds `g*M + members[g]` of `x` along `axis` (B = G*M there): shape with B replaced by G."""
-    g = members.shape[0]
-    xr = x.reshape(x.shape[:axis] + (g, x.shape[axis] // g) + x.shape[axis + 1 :])
-    return jax.vmap(lambda xg, i: jnp.take(xg, i, axis=axis), in_axes=(axis, 0), out_axes=axis)(xr, members)
-
-
 def _check_devices(config: TrainConfig, devices: Sequence[jax.Device] | None) -> list[jax.Device]:
     devices = list(jax.local_devices() if devices is None else devices)
     if not devices:
@@ -269,35 +264,23 @@ def _check_devices(config: TrainConfig, devices: Sequence[jax.Device] | None) ->
     return devices
 
 
-def _with_pool(env: Env, fn: Callable[..., Any]) -> Callable[..., Any]:
-    """`fn(*args)` as `f(pool, *args)`: while `fn` is traced, `env.pool` is the traced `pool` argument."""
-
-    def bound(pool: Any, *args: Any) -> Any:
-        saved = env.pool
-        env.pool = pool
-        try:
-            return fn(*args)
-        finally:
-            env.pool = saved
-
-    return bound
-
-
 def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | None = None) -> Trainer:
     """A `Trainer` of `config.agent` on `env` (one unbatched world: `TransportEnv`; batched here), its
     worlds split over `devices` (default: all local devices; see the module docstring)."""
-    if config.agent not in KINDS:
-        raise ConfigError(f"unknown agent {config.agent!r}; known: {', '.join(KINDS)}")
-    check_env_for_kind(config.agent, env.unwrapped.config)
+    agent_kind(config.agent).check_env(env.unwrapped.config)
     devices = _check_devices(config, devices)
     benv = make_batched_env(env, config.num_envs)
     net = make_network(config.agent, config.network)
+    num_actions = agent_kind(config.agent).num_actions
     tx = make_optimizer(config)
     b, t, m = config.num_envs, config.num_steps, config.num_minibatches
     mesh = Mesh(np.array(devices), ("worlds",))
     replicated = NamedSharding(mesh, PartitionSpec())
 
-    def init(rng: jax.Array) -> RunnerState:
+    # Every jitted function takes the batched env as its first argument: its episode pool goes into the
+    # programs as data (`env.base.PoolEnv`), not as constants.
+
+    def init(benv: Env, rng: jax.Array) -> RunnerState:
         rng, k_params, k_env = jax.random.split(rng, 3)
         env_state = benv.reset(jax.random.split(k_env, b))
         params = net.init(
@@ -317,7 +300,7 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
             update=jnp.zeros((), jnp.int32),
         )
 
-    def rollout_step(runner: RunnerState, _) -> tuple[RunnerState, Transition]:
+    def rollout_step(benv: Env, runner: RunnerState) -> tuple[RunnerState, Transition]:
         rng, key = jax.random.split(runner.rng)
         obs = runner.env_state.obs
         carry, logits, value = net.apply(
@@ -337,6 +320,7 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
             done=state.done,
             episode_return=ep_return,
             episode_metrics=dict(state.info["episode_metrics"]),
+            reward_terms={k: v for k, v in state.metrics.items() if k.startswith("reward/")},
         )
         runner = runner.replace(
             env_state=state,
@@ -347,69 +331,18 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
         )
         return runner, tr
 
-    k_micro = config.grad_microbatches
+    grad_fn = minibatch_grad_fn(
+        net.apply,
+        vf_coef=config.vf_coef,
+        ent_coef=config.ent_coef,
+        clip_value=config.clip_value,
+        normalize_advantages=config.normalize_advantages,
+        grad_microbatches=config.grad_microbatches,
+    )
 
-    def loss_fn(params, carry0, batch: Transition, adv, ret, clip_eps):
-        _, logits, values = net.apply(params, carry0, batch.obs, batch.resets)
-        return ppo_loss(
-            logits,
-            values,
-            batch.action,
-            batch.log_prob,
-            batch.value,
-            adv,
-            ret,
-            clip_eps,
-            config.vf_coef,
-            config.ent_coef,
-            config.clip_value,
-            config.normalize_advantages and k_micro == 1,
-        )
-
-    value_and_grad = jax.value_and_grad(loss_fn, has_aux=True)
-
-    def grad_fn(params, carry0, batch: Transition, adv, ret, clip_eps):
-        """`value_and_grad` of the minibatch (G worlds on axis 1, carry0 on axis 0), as the mean over
-        `grad_microbatches` slices of worlds c, c + k, c + 2k, ... (each device keeps its own worlds)."""
-        if k_micro == 1:
-            return value_and_grad(params, carry0, batch, adv, ret, clip_eps)
-        if config.normalize_advantages:
-            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-
-        def part(x: jnp.ndarray, c: jnp.ndarray, axis: int) -> jnp.ndarray:
-            g = x.shape[axis]
-            x = x.reshape(x.shape[:axis] + (g // k_micro, k_micro) + x.shape[axis + 1 :])
-            return jnp.take(x, c, axis=axis + 1)
-
-        def micro(total, c):
-            out = value_and_grad(
-                params,
-                jax.tree.map(lambda x: part(x, c, 0), carry0),
-                jax.tree.map(lambda x: part(x, c, 1), batch),
-                part(adv, c, 1),
-                part(ret, c, 1),
-                clip_eps,
-            )
-            return jax.tree.map(jnp.add, total, out), None
-
-        zero = jax.tree.map(
-            lambda x: jnp.zeros(x.shape, x.dtype),
-            jax.eval_shape(
-                value_and_grad,
-                params,
-                jax.tree.map(lambda x: part(x, 0, 0), carry0),
-                jax.tree.map(lambda x: part(x, 0, 1), batch),
-                part(adv, 0, 1),
-                part(ret, 0, 1),
-                clip_eps,
-            ),
-        )
-        total, _ = jax.lax.scan(micro, zero, jnp.arange(k_micro))
-        return jax.tree.map(lambda x: x / k_micro, total)
-
-    def update(runner: RunnerState) -> tuple[RunnerState, dict[str, jnp.ndarray]]:
+    def update(benv: Env, runner: RunnerState) -> tuple[RunnerState, dict[str, jnp.ndarray]]:
         carry0 = runner.carry
-        runner, traj = jax.lax.scan(rollout_step, runner, None, t)
+        runner, traj = jax.lax.scan(lambda r, _: rollout_step(benv, r), runner, None, t)
         _, _, last_value = net.apply(
             runner.params,
             runner.carry,
@@ -427,10 +360,10 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
             def minibatch(state, j):
                 params, opt_state = state
                 sel = members[:, j]
-                take = lambda x: _select_minibatch(x, sel, axis=1)  # noqa: E731
+                take = lambda x: select_minibatch(x, sel, axis=1)  # noqa: E731
                 (loss, aux), grads = grad_fn(
                     params,
-                    _select_minibatch(carry0, sel, axis=0),
+                    select_minibatch(carry0, sel, axis=0),
                     jax.tree.map(take, traj),
                     take(adv),
                     take(ret),
@@ -463,6 +396,10 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
         for k, v in traj.episode_metrics.items():
             metrics[k] = (v * done).sum() / denom
         metrics["reward_per_step"] = traj.reward.mean()
+        for k, v in traj.reward_terms.items():
+            metrics[k] = v.mean()  # per step, e.g. reward/fpd
+        for a in range(num_actions):
+            metrics[f"action_frac/{a}"] = (traj.action == a).mean()
         metrics["env_steps"] = (runner.update * (b * t)).astype(jnp.float32)
         metrics["update"] = runner.update.astype(jnp.float32)
         metrics["clip_eps"] = jnp.asarray(clip_eps, jnp.float32)
@@ -472,7 +409,7 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
         per_world = len(x.shape) >= 1 and x.shape[0] == b
         return NamedSharding(mesh, PartitionSpec("worlds")) if per_world else replicated
 
-    abstract = jax.eval_shape(init, jax.random.PRNGKey(0))
+    abstract = jax.eval_shape(init, benv, jax.random.PRNGKey(0))
     runner_sharding = RunnerState(
         params=jax.tree.map(lambda _: replicated, abstract.params),
         opt_state=jax.tree.map(lambda _: replicated, abstract.opt_state),
@@ -486,42 +423,34 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
     # The episode pool (hundreds of MB to GB of fields for 1,000 episodes) goes in as an argument rather
     # than as constants baked into the programs: XLA copies captured constants into every executable,
     # which slows compilation and doubles their device memory.
-    base = benv.unwrapped
-    pool = jax.device_put(base.pool, replicated)
-    init_jit = jax.jit(
-        _with_pool(base, init), in_shardings=(replicated, replicated), out_shardings=runner_sharding
-    )
+    placed = jax.device_put(benv, replicated)
+    init_jit = jax.jit(init, in_shardings=(replicated, replicated), out_shardings=runner_sharding)
     update_jit = jax.jit(
-        _with_pool(base, update),
+        update,
         in_shardings=(replicated, runner_sharding),
         out_shardings=(runner_sharding, replicated),
     )
 
     def train_scan(rng: jax.Array) -> tuple[RunnerState, dict[str, jnp.ndarray]]:
-        return jax.lax.scan(lambda r, _: update(r), init(rng), None, config.num_updates)
+        return jax.lax.scan(lambda r, _: update(placed, r), init(placed, rng), None, config.num_updates)
 
     return Trainer(
         config=config,
         network=net,
         env=benv,
-        init=functools.partial(init_jit, pool),
-        update=functools.partial(update_jit, pool),
+        init=functools.partial(init_jit, placed),
+        update=functools.partial(update_jit, placed),
         train_scan=train_scan,
         devices=tuple(devices),
         runner_sharding=runner_sharding,
         update_program=update_jit,
-        pool=pool,
+        env_arg=placed,
     )
 
 
 def load_task_config(config: TrainConfig) -> EnvConfig | ObjectNavConfig:
-    """The env config of `config` (host): `EnvConfig`, or `ObjectNavConfig` for the objectnav agent."""
-    if config.agent == "objectnav":
-        env_config = load_objectnav_config(config.env_config, config.env_overrides)
-    else:
-        env_config = load_env_config(config.env_config, config.env_overrides)
-    check_env_for_kind(config.agent, env_config)
-    return env_config
+    """The env config of `config` (host): its agent kind's task config, checked for the agent's needs."""
+    return agent_kind(config.agent).load_env_config(config.env_config, config.env_overrides)
 
 
 def build_env(config: TrainConfig, workers: int = 1) -> TransportEnv | ObjectNavEnv:
@@ -530,18 +459,13 @@ def build_env(config: TrainConfig, workers: int = 1) -> TransportEnv | ObjectNav
     from longhot_mjx.env.pool import build_pool
     from longhot_mjx.scenes.episodes import sample_episodes
 
+    kind = agent_kind(config.agent)
     env_config = load_task_config(config)
-    if isinstance(env_config, ObjectNavConfig):
-        k = config.objectnav_num_objects
-    else:
-        k = env_config.num_objects
+    k = kind.task.episode_objects(config, env_config)
     episodes = sample_episodes(
         config.split, config.level, config.num_episodes, k, config.episode_seed, workers=workers
     )
-    pool = build_pool(episodes, workers=workers)
-    if isinstance(env_config, ObjectNavConfig):
-        return ObjectNavEnv(pool, env_config)
-    return TransportEnv(pool, env_config)
+    return kind.make_env(build_pool(episodes, workers=workers), env_config)
 
 
 def mean_return(history: list[dict[str, float]]) -> float:

@@ -1,7 +1,12 @@
-"""The in-jit renderer of the transport environment: pool episode and world state -> RGB-D (jittable)."""
+"""The in-jit renderer of the transport environment: pool episode and world state -> RGB-D (jittable).
+
+The adapter from the env's state to the ray caster's scene lives here, beside the state it reads, so that
+`render/` knows nothing of the env (the layers point down: env -> render -> scenes).
+"""
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import jax.numpy as jnp
@@ -10,8 +15,8 @@ from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.pool import EpisodePool
 from longhot_mjx.env.rules import IN_SCENE, WorldState
 from longhot_mjx.render import raycast
-from longhot_mjx.render.camera import CameraConfig
 from longhot_mjx.scenes import objects
+from longhot_mjx.scenes.camera import CameraConfig
 
 
 def render_scene(pool: EpisodePool, world: WorldState) -> raycast.RenderScene:
@@ -51,10 +56,12 @@ def render_scene(pool: EpisodePool, world: WorldState) -> raycast.RenderScene:
     )
 
 
+@functools.lru_cache(maxsize=32)
 def make_pool_renderer(
     config: EnvConfig,
 ) -> Callable[[EpisodePool, WorldState], tuple[jnp.ndarray, jnp.ndarray]]:
-    """(pool, world) -> (rgb uint8 (R, R, 3), depth float32 (R, R)) at the env's resolution."""
+    """(pool, world) -> (rgb uint8 (R, R, 3), depth float32 (R, R)) at the env's resolution (one function
+    per config, so envs of equal settings share their compiled programs)."""
     cam = CameraConfig(height_px=config.resolution, width_px=config.resolution, max_depth=config.max_depth)
 
     def render(pool: EpisodePool, world: WorldState) -> tuple[jnp.ndarray, jnp.ndarray]:
