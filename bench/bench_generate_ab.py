@@ -1,6 +1,6 @@
 """Benchmark: `longhot generate` of this tree against another checkout, alternating, in one run (host-only).
 
-    git archive 5febb07 | tar -x -C BASE_DIR
+    git worktree add --detach BASE_DIR 5febb07
     python bench/bench_generate_ab.py --baseline BASE_DIR --rounds 2 --out results/bench_generate_ab.jsonl
 
 Each round runs ``longhot generate --split test --level default --episodes N --workers 2`` (sampling,
@@ -8,7 +8,8 @@ writing and validating the file) with the baseline's code, then with this tree's
 with PYTHONPATH pointing at its tree and the output in a temporary folder, so that both meet the same load
 of the machine. Prints each run's wall time as the command reports it (sampling + validation) and the
 ratio of the sums, and the same for CPU seconds (the command's and its workers'), and appends one JSON line
-per run to `--out`.
+per run to `--out`, naming the commit of the code that ran (``code_commit``: the baseline checkout's, read
+with git or given by `--baseline-commit`, or this tree's) beside this tree's (``commit``).
 """
 
 from __future__ import annotations
@@ -55,6 +56,16 @@ def run_once(tree: Path, episodes: int, workers: int) -> dict:
     }
 
 
+def tree_commit(tree: Path) -> str | None:
+    """The commit checked out at `tree` (git), or None when it is not a git checkout."""
+    try:
+        cmd = ["git", "rev-parse", "HEAD"]
+        out = subprocess.run(cmd, cwd=tree, capture_output=True, text=True, timeout=10)
+    except OSError:
+        return None
+    return out.stdout.strip() if out.returncode == 0 else None
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--baseline", required=True, type=Path, help="a checkout of the code to compare with")
@@ -62,16 +73,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", required=True)
+    parser.add_argument("--baseline-commit", help="the baseline's commit, when it is not a git checkout")
     args = parser.parse_args(argv)
     if not (args.baseline / "longhot_mjx" / "cli.py").is_file():
         print(f"bench_generate_ab: error: {args.baseline} holds no longhot_mjx checkout", file=sys.stderr)
+        return 2
+    base_commit = args.baseline_commit or tree_commit(args.baseline)
+    if not base_commit:
+        print(
+            f"bench_generate_ab: error: {args.baseline} is not a git checkout; name its commit with "
+            "--baseline-commit",
+            file=sys.stderr,
+        )
         return 2
     sums = {"baseline": 0.0, "this": 0.0}
     cpu = {"baseline": 0.0, "this": 0.0}
     machine = {"cpu": provenance.cpu_model(), "commit": provenance.commit()}
     for r in range(args.rounds):
         for name, tree in (("baseline", args.baseline.resolve()), ("this", HERE)):
-            row = {"round": r, "code": name}
+            code_commit = base_commit if name == "baseline" else machine["commit"]
+            row = {"round": r, "code": name, "code_commit": code_commit}
             row.update(run_once(tree, args.episodes, args.workers), episodes=args.episodes, **machine)
             sums[name] += row["total_s"]
             cpu[name] += row["cpu_s"]

@@ -15,7 +15,7 @@ container, targets, goal) it compares:
   the clearance every centimetre; it can only be longer;
 - G_ref from fields / exact G_ref: the greedy route and its length with every distance read from the
   field of the leg's first point instead (the order may differ), and how often the order does;
-- G_ref^R against 512 points per circle instead of 48.
+- G_ref^R (stored, `reference.CIRCLE_POINTS` points per circle) minus G_ref^R with 512 points per circle.
 
 Prints the distributions (min, p1, p5, median, p95, p99, max) and appends one JSON line with them, the
 machine and the commit to `--out`. With `--pool-memory` it measures instead the episode pool's bytes per
@@ -38,7 +38,7 @@ from longhot_mjx.scenes.episodes import sample_episodes
 from longhot_mjx.scenes.floorplan import AGENT_RADIUS
 from longhot_mjx.scenes.geodesics import clearance, scene_graph, segments_blocked
 from longhot_mjx.scenes.marching import marching_field
-from longhot_mjx.scenes.reference import distance_table, greedy_order, reach_route_length
+from longhot_mjx.scenes.reference import CIRCLE_POINTS, distance_table, greedy_order, reach_route_length
 from longhot_mjx.scenes.splits import load_grid
 
 SETS = (
@@ -124,7 +124,8 @@ def main(argv: list[str] | None = None) -> int:
         return pool_memory(args.out)
     t0 = time.perf_counter()
     rows = {"field_new": [], "field_old": [], "exact_feasible": [], "g_ref_new": [], "g_ref_old": []}
-    rows["g_ref_r_48_vs_512"] = []
+    fine_key = f"g_ref_r_{CIRCLE_POINTS}_minus_512"
+    rows[fine_key] = []
     flips = {"new": 0, "old": 0}
     episodes = [
         ep for split, level, seed in SETS for ep in sample_episodes(split, level, args.per_set, 4, seed)
@@ -147,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
             rows["exact_feasible"].append(exact[a, b] / feasible_length(grid, graph, pts[a], pts[b]))
         centres = np.vstack([ep.container, ep.targets[list(ep.reference_order)], ep.goal])
         fine = reach_route_length(graph, ep.start_position, centres, circle_points=512)
-        rows["g_ref_r_48_vs_512"].append(ep.g_ref_r - fine)
+        rows[fine_key].append(ep.g_ref_r - fine)
     result = {
         "episodes": len(episodes),
         "sets": [f"{s}/{lv}/seed {sd}" for s, lv, sd in SETS],
