@@ -174,6 +174,19 @@ def test_yaml_twin_and_overrides():
         load_objectnav_config(overrides=["success_distance=0"])
     with pytest.raises(ConfigError, match="success_measure"):
         load_config(ObjectNavConfig, None, ["success_measure=euclid"])
+    # The transport config's ranges: an int32 step counter, image sizes, finite lengths and rewards.
+    for override, name in (
+        ("max_steps=0", "max_steps"),
+        ("max_steps=100000000000", "max_steps"),
+        ("resolution=4096", "resolution"),
+        ("max_depth=inf", "max_depth"),
+        ("success_distance=nan", "success_distance"),
+        ("render=1", "render"),
+        ("reward.slack=nan", "reward.slack"),
+        ("reward.obj=inf", "reward.obj"),
+    ):
+        with pytest.raises(ConfigError, match=name):
+            load_objectnav_config(overrides=[override])
 
 
 WORLDS = 16

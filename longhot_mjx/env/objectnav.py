@@ -46,7 +46,7 @@ from flax import struct
 
 from longhot_mjx.config import load_config
 from longhot_mjx.env.base import PoolEnv, make_collides
-from longhot_mjx.env.config import EnvConfig
+from longhot_mjx.env.config import EnvConfig, _check_number
 from longhot_mjx.env.fields import pooled_field_interp
 from longhot_mjx.env.pool import EpisodePool
 from longhot_mjx.env.render import make_pool_renderer
@@ -78,6 +78,10 @@ class NavRewardConfig:
     #: Scale of r_d2o (1.0 = metres of geodesic decrease).
     d2o: float = 1.0
 
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            _check_number(f"reward.{f.name}", getattr(self, f.name), float)
+
 
 @dataclasses.dataclass(frozen=True)
 class ObjectNavConfig:
@@ -97,14 +101,19 @@ class ObjectNavConfig:
     reward: NavRewardConfig = dataclasses.field(default_factory=NavRewardConfig)
 
     def __post_init__(self) -> None:
-        if not self.success_distance > 0:
-            raise ValueError(f"success_distance must be positive, got {self.success_distance}")
+        # The transport config's ranges (an int32 step counter, image sizes) and finite positive lengths.
+        _check_number("success_distance", self.success_distance, float, 0.0, None, open_low=True)
+        _check_number("max_depth", self.max_depth, float, 0.0, None, open_low=True)
+        _check_number("max_steps", self.max_steps, int, 1, 10_000_000)
+        _check_number("resolution", self.resolution, int, 1, 1024)
         if self.success_measure not in ("planar", "geodesic"):
             raise ValueError(f"success_measure must be planar or geodesic, got {self.success_measure!r}")
         if self.collision not in ("analytic", "mjx"):
             raise ValueError(f"collision must be analytic or mjx, got {self.collision!r}")
-        if self.max_steps <= 0 or self.resolution <= 0 or self.max_depth <= 0:
-            raise ValueError("max_steps, resolution and max_depth must be positive")
+        if not isinstance(self.render, bool):
+            raise ValueError(f"render must be true or false, got {self.render!r}")
+        if not isinstance(self.reward, NavRewardConfig):
+            raise ValueError(f"reward must be a NavRewardConfig, got {type(self.reward).__name__}")
 
     def rules_config(self, num_objects: int) -> EnvConfig:
         """The transport `EnvConfig` that drives motion, collision and rendering (docs/task.md §3 motion)."""
