@@ -121,7 +121,7 @@ class HostTransportEnv(gym.Env):
 
     Args:
       episodes: an `EpisodePool` (from `env.pool.build_pool`, with its scene ids) or a sequence of
-        episodes (`scenes.episodes.Episode` or objects with its fields), which are pooled here.
+        episodes (`scenes.records.Episode` or objects with its fields), which are pooled here.
       config: the task; by default `EnvConfig` with the pool's K. ``config.render`` decides whether
         observations carry ``rgb``/``depth``.
       renderer: ``"host"`` (`mujoco.Renderer`) or ``"jax"`` (the in-jit ray caster) for the RGB-D.

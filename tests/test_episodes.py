@@ -20,6 +20,7 @@ from longhot_mjx.scenes.geodesics import VisibilityGraph, arc_excess
 from longhot_mjx.scenes.levels import TaskLevel, get_level, load_levels, parse_levels
 from longhot_mjx.scenes.marching import marching_field
 from longhot_mjx.scenes.objects import K_MAX, OBJECT_RADIUS, TARGET_NAMES
+from longhot_mjx.scenes.records import Episode
 from longhot_mjx.scenes.reference import compute_reference, reach_route_length
 from longhot_mjx.scenes.splits import SPLITS, load_grid, load_plan
 
@@ -42,7 +43,7 @@ def _finer_graph(family: str, seed: int) -> VisibilityGraph:
     return VisibilityGraph.from_plan(load_plan(family, seed), sides=64)
 
 
-def check_episode_independently(ep: E.Episode) -> None:
+def check_episode_independently(ep: Episode) -> None:
     """Every docs/task.md §2 constraint of `ep`, recomputed here without `validate_episode`.
 
     Distances come from a visibility graph on 64-gons (the sampler's uses 32-gons), so they differ from the
@@ -322,8 +323,8 @@ def test_reference_waypoints_and_geodesic_path():
         E.geodesic_path(grid, np.array([4.0, 1.0]), GOAL)
 
 
-def _tiny_episode(order, g_ref) -> E.Episode:
-    return E.Episode(
+def _tiny_episode(order, g_ref) -> Episode:
+    return Episode(
         episode_id="test-default-k3-s0-000000",
         scene_id="tiny-00000",
         scene_family="tiny",
@@ -347,11 +348,11 @@ def _tiny_episode(order, g_ref) -> E.Episode:
 
 
 @pytest.fixture(scope="module")
-def episode() -> E.Episode:
+def episode() -> Episode:
     return E.sample_episode("test", "default", 4, 0, 1)
 
 
-def _nearby_navigable(ep: E.Episode, p: np.ndarray, step: float) -> np.ndarray:
+def _nearby_navigable(ep: Episode, p: np.ndarray, step: float) -> np.ndarray:
     grid = load_grid(ep.scene_family, ep.scene_seed)
     for d in [(step, 0), (-step, 0), (0, step), (0, -step)]:
         q = np.round(p + np.array(d), 3)

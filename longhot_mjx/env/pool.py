@@ -175,7 +175,7 @@ def build_pool(
     cell_size: float = 0.1,
     workers: int = 1,
 ) -> EpisodePool:
-    """Stack `episodes` (objects with the fields of `scenes.episodes.Episode`) into an `EpisodePool`.
+    """Stack `episodes` (objects with the fields of `scenes.records.Episode`) into an `EpisodePool`.
 
     Host-only. Boxes follow the MJCF template's slots (`slots`, by default those of the episodes' scene
     family; walls first, then furniture, each padded), so the pool can drive a compiled model. `workers` > 1

@@ -4,7 +4,7 @@ Host-only. Each row is one metrics.json written by `longhot evaluate` (mean and 
 percent except Energy); below the table, each row's command, commit, device and wall time, so every figure
 can be re-run. The paper's six metrics come first; SPL-R and PPL-R (against the reach-aware G_ref^R) follow,
 "—" for a document that predates them, and the last column names the version of the episodes
-(`scenes.episodes.EPISODE_GENERATOR_VERSION`, recorded as ``source.dataset_version``; documents written
+(`scenes.records.EPISODE_GENERATOR_VERSION`, recorded as ``source.dataset_version``; documents written
 before it was recorded used version 1).
 """
 

@@ -26,14 +26,9 @@ from pathlib import Path
 from typing import Any
 
 from longhot_mjx.errors import EpisodeError
-from longhot_mjx.scenes.episodes import (
-    EPISODE_GENERATOR_VERSION,
-    Episode,
-    run_chunks,
-    scene_chunks,
-    validate_episode,
-)
+from longhot_mjx.scenes.episodes import run_chunks, scene_chunks, validate_episode
 from longhot_mjx.scenes.floorplan import GENERATOR_VERSION
+from longhot_mjx.scenes.records import EPISODE_GENERATOR_VERSION, Episode
 
 FORMAT = "longhot-episodes"
 FORMAT_VERSION = 1
@@ -255,9 +250,9 @@ def _header(path: Path, doc: dict[str, Any]) -> DatasetMeta:
 
 def _check_header_values(path: Path, doc: dict[str, Any]) -> None:
     """The header's split, level, K, seed and count within what the generator writes."""
-    from longhot_mjx.scenes.episodes import K_MIN
     from longhot_mjx.scenes.levels import level_names
     from longhot_mjx.scenes.objects import K_MAX
+    from longhot_mjx.scenes.records import K_MIN
     from longhot_mjx.scenes.splits import SPLITS
 
     if doc["split"] not in SPLITS:
