@@ -18,7 +18,6 @@ from longhot_mjx.scenes import episodes as E
 from longhot_mjx.scenes.apartments import TinyGenerator
 from longhot_mjx.scenes.geodesics import VisibilityGraph, arc_excess
 from longhot_mjx.scenes.levels import TaskLevel, get_level, load_levels, parse_levels
-from longhot_mjx.scenes.marching import marching_field
 from longhot_mjx.scenes.objects import K_MAX, OBJECT_RADIUS, TARGET_NAMES
 from longhot_mjx.scenes.records import Episode
 from longhot_mjx.scenes.reference import compute_reference, reach_route_length
@@ -218,36 +217,6 @@ def test_impossible_level_names_split_level_and_seed(monkeypatch):
     monkeypatch.setattr(E, "MAX_PLACEMENT_TRIES", 2)
     with pytest.raises(EpisodeError, match=r"episode 5 of split 'test', level 'default', K=4, seed 9"):
         E.sample_episode("test", "default", 4, 9, 5)
-
-
-# -- geodesic cache and fields -----------------------------------------------------------------------------
-
-
-def test_cache_keys_on_cell_and_band_and_is_bounded():
-    grid = load_grid("standard", 2000)
-    cache = E.GeodesicCache(grid, max_fields=2)
-    p = cache.centres[100]
-    f1 = cache.field(p, 5.0)
-    assert cache.field(p + 0.02, 5.0) is f1  # same cell
-    assert cache.computed == 1
-    f2 = cache.field(p, 8.0)
-    assert cache.computed == 2 and f2 is not f1
-    cache.field(cache.centres[200], 5.0)
-    cache.field(p, 5.0)  # evicted (LRU of 2), computed again
-    assert cache.computed == 4
-    assert np.all(np.isinf(f1[np.isfinite(f2) & (f2 > 5.0)]))
-
-
-def test_windowed_field_agrees_with_the_whole_grid():
-    grid = load_grid("standard", 2003)
-    cells = grid.navigable_cells()
-    for c in cells[:: len(cells) // 5][:5]:
-        full = marching_field(grid, grid.to_world(c))
-        win = E.windowed_field(grid, c, 6.0)
-        inside = full <= 5.9
-        assert np.all(np.isfinite(win[inside]))
-        np.testing.assert_allclose(win[inside], full[inside], atol=0.01)
-        assert np.all(np.isinf(win[full > 6.1]))
 
 
 # -- G_ref and paths on the tiny two-room flat -------------------------------------------------------------

@@ -3,21 +3,21 @@ validation.
 
 Host-only (NumPy / scikit-fmm / SciPy); nothing here runs under `jit`.
 
-An episode is sampled in a scene of its split as the paper does: first the goal, then the K targets
-(each within goal-range of the goal, at least obj-dist-min from every other target and at most
-obj-dist-max from at least one other target), then the container and the agent's start within goal-range
-of the goal. Every position is the centre of a navigable cell and every constraint holds for the exact
-geodesic distances (`scenes.geodesics`). Each choice is uniform over the cells that satisfy the constraints
-so far: a candidate is drawn from a superset of them and kept if its exact distances satisfy them, else
-dropped and another drawn (the first kept is uniform over the cells that satisfy the exact constraints, as
-long as the superset holds them all). The superset for the goal range is the cells whose fast-marching
-distance from the goal (`scenes.marching`, on a window around the goal narrow-banded to the distance the
-check needs, `windowed_field`, cached per scene by `GeodesicCache`) lies within `FIELD_SLACK` of it; for a
-target's obj-dist-max, the cells within that straight distance of an earlier target (a geodesic is never
-shorter). After `MAX_REJECTIONS` drops the placement is tried afresh with a new goal.
-Objects are also kept apart in the plane: targets at least `TARGET_SEPARATION` from the goal and each
-other, the container at least `OBJECT_CLEARANCE` from the goal and the targets, and the start at least
-`OBJECT_CLEARANCE` from every object, so no two cylinders overlap and the agent never starts inside one.
+An episode is sampled in a scene of its split as the paper does: first the goal, then the K targets (each
+within goal-range of the goal, at least obj-dist-min from every other target and at most obj-dist-max from at
+least one other target), then the container and the agent's start within goal-range of the goal. Every
+position is the centre of a navigable cell and every constraint holds for the exact geodesic distances
+(`scenes.geodesics`). Each choice is uniform over the cells that satisfy the constraints so far: a candidate
+is drawn from a superset of them and kept if its exact distances satisfy them, else dropped and another drawn
+(the first kept is uniform over the cells that satisfy the exact constraints, as long as the superset holds
+them all). The superset for the goal range is the cells whose fast-marching distance from the goal
+(`scenes.marching`, on a window around the goal narrow-banded to the distance the check needs,
+`field_cache.windowed_field`, cached per scene by `field_cache.GeodesicCache`) lies within `FIELD_SLACK` of
+it; for a target's obj-dist-max, the cells within that straight distance of an earlier target (a geodesic is
+never shorter). After `MAX_REJECTIONS` drops the placement is tried afresh with a new goal. Objects are also
+kept apart in the plane: targets at least `TARGET_SEPARATION` from the goal and each other, the container at
+least `OBJECT_CLEARANCE` from the goal and the targets, and the start at least `OBJECT_CLEARANCE` from every
+object, so no two cylinders overlap and the agent never starts inside one.
 
 Sampling keeps `SAMPLING_MARGIN` (a millimetre) inside every geodesic bound, so an episode still passes
 its checks on a machine whose floating point differs in the last bits; `validate_episode` recomputes every
@@ -34,7 +34,6 @@ from __future__ import annotations
 import atexit
 import collections
 import concurrent.futures
-import functools
 import hashlib
 import math
 import multiprocessing
@@ -44,9 +43,9 @@ from typing import Any
 import numpy as np
 
 from longhot_mjx.errors import ConfigError, EpisodeError
+from longhot_mjx.scenes.field_cache import GeodesicCache, scene_cache
 from longhot_mjx.scenes.geodesics import Source, VisibilityGraph, scene_graph
 from longhot_mjx.scenes.levels import TaskLevel, get_level
-from longhot_mjx.scenes.marching import marching_domain, marching_field
 from longhot_mjx.scenes.objects import K_MAX, TARGET_NAMES
 from longhot_mjx.scenes.occupancy import OccupancyGrid
 from longhot_mjx.scenes.records import (
@@ -76,99 +75,8 @@ MAX_PLACEMENT_TRIES = 20
 MAX_SCENE_DRAWS = 8
 #: Allowed difference (m) between a stored G_ref or G_ref^R and its recomputation (stored to a millimetre).
 G_REF_TOLERANCE = 0.001
-#: Cells of margin around a narrow-band field's window.
-WINDOW_MARGIN = 3
-#: Cache size (fields) of one scene's `GeodesicCache`.
-FIELDS_PER_SCENE = 16
 
 _TWO_PI = 2 * math.pi
-
-
-# ---------------------------------------------------------------------------------------------------------
-# Geodesic fields of one scene
-
-
-def windowed_field(
-    grid: OccupancyGrid, cell: np.ndarray, band: float | None, domain: np.ndarray | None = None
-) -> np.ndarray:
-    """`marching.marching_field` from the centre of `cell`, narrowed to `band` metres.
-
-    A path no longer than `band` stays within `band` of its source, so the fast march runs on the square
-    window of half-side ``band + WINDOW_MARGIN`` around the source only (much faster than the whole grid
-    for a narrow band). Values agree with the whole-grid field to the marching scheme's accuracy (mm).
-    `domain`: the grid's `marching.marching_domain`, when known.
-
-    Returns:
-      float32 ``(H, W)``, inf beyond `band`, off the window, or not navigable.
-    """
-    cy, cx = int(cell[0]), int(cell[1])
-    domain = marching_domain(grid) if domain is None else domain
-    src = grid.to_world(np.array([cy, cx]))
-    if band is None:
-        return marching_field(grid, src, domain=domain)
-    r = int(math.ceil(band / grid.cell_size)) + WINDOW_MARGIN
-    h, w = grid.shape
-    y0, y1, x0, x1 = max(cy - r, 0), min(cy + r + 1, h), max(cx - r, 0), min(cx + r + 1, w)
-    if (y0, x0, y1, x1) == (0, 0, h, w):
-        return marching_field(grid, src, max_distance=band, domain=domain)
-    sub = OccupancyGrid(
-        navigable=grid.navigable[y0:y1, x0:x1],
-        origin=grid.origin + np.array([x0, y0]) * grid.cell_size,
-        cell_size=grid.cell_size,
-        clearance=grid.clearance[y0:y1, x0:x1],
-        labels=grid.labels[y0:y1, x0:x1],
-    )
-    out = np.full((h, w), np.inf, np.float32)
-    out[y0:y1, x0:x1] = marching_field(sub, src, max_distance=band, domain=domain[y0:y1, x0:x1])
-    return out
-
-
-class GeodesicCache:
-    """Geodesic fields of one grid, cached by (source cell, band); an LRU of at most `max_fields` fields.
-
-    Sources are snapped to cell centres, so two points in one cell share a field. The band (`max_distance`
-    of `marching.marching_field`) is part of the key: a narrow field is never served for a wider band.
-
-    Attributes:
-      grid: the scene's `OccupancyGrid`.
-      cells: int64 ``(M, 2)`` navigable cells ``(iy, ix)``; centres: float64 ``(M, 2)`` their world centres.
-    """
-
-    def __init__(self, grid: OccupancyGrid, max_fields: int = FIELDS_PER_SCENE):
-        self.grid = grid
-        self.cells = grid.navigable_cells()
-        self.centres = np.round(grid.to_world(self.cells), POSITION_DECIMALS)
-        self.flat_cells = self.cells[:, 0] * grid.shape[1] + self.cells[:, 1]
-        self._fields: collections.OrderedDict[tuple[int, int, float | None], np.ndarray] = (
-            collections.OrderedDict()
-        )
-        self.max_fields = max_fields
-        self.computed = 0
-        self.domain = marching_domain(grid)
-
-    def field(self, xy: np.ndarray, band: float | None = None) -> np.ndarray:
-        """float32 ``(H, W)`` distances from the centre of the cell under `xy` (inf beyond `band`)."""
-        cell = self.grid.to_cell(np.asarray(xy, np.float64))
-        key = (int(cell[0]), int(cell[1]), None if band is None else float(band))
-        f = self._fields.get(key)
-        if f is not None:
-            self._fields.move_to_end(key)
-            return f
-        f = windowed_field(self.grid, cell, band, self.domain)
-        f.setflags(write=False)
-        self._fields[key] = f
-        self.computed += 1
-        if len(self._fields) > self.max_fields:
-            self._fields.popitem(last=False)
-        return f
-
-    def at_cells(self, xy: np.ndarray, band: float | None = None) -> np.ndarray:
-        """float32 ``(M,)`` distances from `xy` to every navigable cell (the order of `cells`)."""
-        return self.field(xy, band).ravel()[self.flat_cells]
-
-    def distance(self, src: np.ndarray, dst: np.ndarray, band: float | None = None) -> np.ndarray:
-        """float64 ``(...)`` distances from the point `src` to points `dst` ``(..., 2)``."""
-        return self.grid.lookup(self.field(src, band), np.asarray(dst, np.float64)).astype(np.float64)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -263,12 +171,6 @@ def _check_args(split: str, level: str, num_objects: int, seed: int) -> TaskLeve
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or int(seed) < 0:
         raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
     return lvl
-
-
-@functools.lru_cache(maxsize=4)
-def scene_cache(family: str, seed: int) -> GeodesicCache:
-    """The `GeodesicCache` of one scene, built once per process (a few scenes are kept)."""
-    return GeodesicCache(load_grid(family, int(seed)))
 
 
 def _far_from(points: np.ndarray, others: Sequence[np.ndarray], min_dist: float) -> np.ndarray:
