@@ -21,7 +21,8 @@ import time
 
 from longhot_mjx import provenance
 from longhot_mjx.scenes.dataset import dataset_path, load_dataset, meta_for, save_dataset
-from longhot_mjx.scenes.episodes import sample_episodes, shutdown_workers
+from longhot_mjx.scenes.episodes import sample_episodes
+from longhot_mjx.scenes.workers import shutdown_workers
 
 GOAL_S = 60.0
 

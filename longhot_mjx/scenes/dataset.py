@@ -26,9 +26,10 @@ from pathlib import Path
 from typing import Any
 
 from longhot_mjx.errors import EpisodeError
-from longhot_mjx.scenes.episodes import run_chunks, scene_chunks, validate_episode
+from longhot_mjx.scenes.episodes import validate_episode
 from longhot_mjx.scenes.floorplan import GENERATOR_VERSION
 from longhot_mjx.scenes.records import EPISODE_GENERATOR_VERSION, Episode
+from longhot_mjx.scenes.workers import run_chunks, scene_chunks
 
 FORMAT = "longhot-episodes"
 FORMAT_VERSION = 1
