@@ -22,6 +22,7 @@ from longhot_mjx.scenes.objects import K_MAX, OBJECT_RADIUS, TARGET_NAMES
 from longhot_mjx.scenes.records import Episode
 from longhot_mjx.scenes.reference import compute_reference, reach_route_length
 from longhot_mjx.scenes.splits import SPLITS, load_grid, load_plan
+from longhot_mjx.scenes.validation import validate_episode
 
 #: sha256 of `json.dumps([ep.to_dict() ...], sort_keys=True)` of test/default/K=4/seed 0, episodes 0..2,
 #: with scene GENERATOR_VERSION "2" and EPISODE_GENERATOR_VERSION "2". It guards against an accidental change
@@ -159,7 +160,7 @@ def test_sampled_episodes_satisfy_every_constraint(level, k, seed, index):
     ep = E.sample_episode("test", level, k, seed, index)
     assert ep.episode_id == f"test-{level}-k{k}-s{seed}-{index:06d}"
     check_episode_independently(ep)
-    E.validate_episode(ep)
+    validate_episode(ep)
 
 
 def test_default_k4_batch_satisfies_every_constraint():
@@ -350,12 +351,12 @@ def _nearby_navigable(ep: Episode, p: np.ndarray, step: float) -> np.ndarray:
     ],
 )
 def test_validation_names_the_field(episode, change, field):
-    E.validate_episode(episode)
+    validate_episode(episode)
     bad = dataclasses.replace(episode, **change(episode))
     with pytest.raises(
         EpisodeError, match=rf"episode test-default-k4-s0-000001|episode {bad.episode_id}"
     ) as err:
-        E.validate_episode(bad)
+        validate_episode(bad)
     assert any(f"field '{f}" in str(err.value) for f in field.split("|")), str(err.value)
 
 
@@ -365,4 +366,4 @@ def test_validation_catches_a_violated_obj_dist_min(episode):
     targets[1] = _nearby_navigable(episode, targets[0], 0.1)
     bad = dataclasses.replace(episode, targets=targets)
     with pytest.raises(EpisodeError, match=r"field 'targets\[1\]'.*(obj_dist_min|goal)"):
-        E.validate_episode(bad)
+        validate_episode(bad)

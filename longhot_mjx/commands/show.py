@@ -85,9 +85,9 @@ def _write_png(path: Path, rgb_or_grey: np.ndarray) -> None:
 
 def write_episode_pictures(ep, out: Path, size: int = 256, pixels_per_metre: float = 20.0) -> list[Path]:
     """Validate `ep` in its scene and write ``topdown.png``, ``rgb.png`` and ``depth.png`` into `out`."""
-    from longhot_mjx.scenes.episodes import validate_episode
     from longhot_mjx.scenes.objects import TARGET_RGB
     from longhot_mjx.scenes.splits import load_grid, load_plan
+    from longhot_mjx.scenes.validation import validate_episode
     from longhot_mjx.viz.topdown import draw_topdown
 
     if not 16 <= size <= 256:

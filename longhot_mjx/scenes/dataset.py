@@ -8,7 +8,7 @@ the episodes) holding one object::
      "seed": 0, "count": N, "episodes": [Episode.to_dict(), ...]}
 
 Loading parses JSON only (never code), rejects NaN/Infinity, checks every field's type and shape, and by
-default re-validates every episode against its scene (`episodes.validate_episode`, on exact geodesics),
+default re-validates every episode against its scene (`validation.validate_episode`, on exact geodesics),
 grouped by scene and optionally in several processes. A file of another generator version (version "1"
 measured distances on fast-marching fields and has no G_ref^R) is refused with the `longhot generate`
 command that makes its episodes afresh.
@@ -26,9 +26,9 @@ from pathlib import Path
 from typing import Any
 
 from longhot_mjx.errors import EpisodeError
-from longhot_mjx.scenes.episodes import validate_episode
 from longhot_mjx.scenes.floorplan import GENERATOR_VERSION
 from longhot_mjx.scenes.records import EPISODE_GENERATOR_VERSION, Episode
+from longhot_mjx.scenes.validation import validate_episode
 from longhot_mjx.scenes.workers import run_chunks, scene_chunks
 
 FORMAT = "longhot-episodes"
