@@ -19,6 +19,7 @@ from longhot_mjx.scenes.apartments import TinyGenerator
 from longhot_mjx.scenes.geodesics import VisibilityGraph, arc_excess
 from longhot_mjx.scenes.levels import TaskLevel, get_level, load_levels, parse_levels
 from longhot_mjx.scenes.objects import K_MAX, OBJECT_RADIUS, TARGET_NAMES
+from longhot_mjx.scenes.picture_paths import geodesic_path, reference_waypoints
 from longhot_mjx.scenes.records import Episode
 from longhot_mjx.scenes.reference import compute_reference, reach_route_length
 from longhot_mjx.scenes.splits import SPLITS, load_grid, load_plan
@@ -272,11 +273,11 @@ def test_reference_waypoints_and_geodesic_path():
     ref = compute_reference(TINY, START, CONTAINER, TARGETS, GOAL)
     g_ref, order = ref.g_ref, ref.order
     ep = _tiny_episode(order, g_ref)
-    way = E.reference_waypoints(ep)
+    way = reference_waypoints(ep)
     np.testing.assert_allclose(way, np.vstack([START, CONTAINER, TARGETS[[2, 1, 0]], GOAL]))
     total = 0.0
     for a, b in zip(way[:-1], way[1:], strict=True):
-        path = E.geodesic_path(grid, a, b)
+        path = geodesic_path(grid, a, b)
         np.testing.assert_allclose(path[0], a)
         np.testing.assert_allclose(path[-1], b)
         assert np.all(grid.is_navigable(path))
@@ -286,11 +287,11 @@ def test_reference_waypoints_and_geodesic_path():
     # An 8-neighbour polyline between cell centres is at most octile-long.
     assert g_ref - 0.05 <= total <= OCTILE * g_ref + 0.2
     # Around the wall: the path crosses the door.
-    path = E.geodesic_path(grid, np.array([3.55, 0.55]), np.array([4.45, 0.55]))
+    path = geodesic_path(grid, np.array([3.55, 0.55]), np.array([4.45, 0.55]))
     crossing = path[np.argmin(np.abs(path[:, 0] - 4.0))]
     assert 2.5 < crossing[1] < 3.7
     with pytest.raises(EpisodeError, match="not navigable"):
-        E.geodesic_path(grid, np.array([4.0, 1.0]), GOAL)
+        geodesic_path(grid, np.array([4.0, 1.0]), GOAL)
 
 
 def _tiny_episode(order, g_ref) -> Episode:

@@ -39,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def reference_path(grid, ep) -> np.ndarray:
     """float64 ``(M, 2)``: geodesic polylines joining the G_ref waypoints, in order."""
-    from longhot_mjx.scenes.episodes import geodesic_path, reference_waypoints
+    from longhot_mjx.scenes.picture_paths import geodesic_path, reference_waypoints
 
     way = reference_waypoints(ep)
     legs = [geodesic_path(grid, a, b) for a, b in zip(way[:-1], way[1:], strict=True)]

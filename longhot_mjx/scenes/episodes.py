@@ -1,7 +1,7 @@
-"""Long-HOT episodes: constrained sampling (docs/task.md §2), the reference routes (docs/task.md §6),
-validation.
+"""Long-HOT episode sampling (docs/task.md §2.2) on exact geodesic distances.
 
-Host-only (NumPy / scikit-fmm / SciPy); nothing here runs under `jit`.
+Host-only (NumPy / scikit-fmm / SciPy); nothing here runs under `jit`. The episode record is
+`scenes.records.Episode`, its checks `scenes.validation`, its reference routes `scenes.reference`.
 
 An episode is sampled in a scene of its split as the paper does: first the goal, then the K targets (each
 within goal-range of the goal, at least obj-dist-min from every other target and at most obj-dist-max from at
@@ -11,18 +11,17 @@ position is the centre of a navigable cell and every constraint holds for the ex
 is drawn from a superset of them and kept if its exact distances satisfy them, else dropped and another drawn
 (the first kept is uniform over the cells that satisfy the exact constraints, as long as the superset holds
 them all). The superset for the goal range is the cells whose fast-marching distance from the goal
-(`scenes.marching`, on a window around the goal narrow-banded to the distance the check needs,
-`field_cache.windowed_field`, cached per scene by `field_cache.GeodesicCache`) lies within `FIELD_SLACK` of
-it; for a target's obj-dist-max, the cells within that straight distance of an earlier target (a geodesic is
-never shorter). After `MAX_REJECTIONS` drops the placement is tried afresh with a new goal. Objects are also
-kept apart in the plane: targets at least `TARGET_SEPARATION` from the goal and each other, the container at
-least `OBJECT_CLEARANCE` from the goal and the targets, and the start at least `OBJECT_CLEARANCE` from every
-object, so no two cylinders overlap and the agent never starts inside one.
+(`scenes.marching`, on a window around the goal narrow-banded to the distance the check needs, cached per
+scene by `field_cache.GeodesicCache`) lies within `FIELD_SLACK` of it; for a target's obj-dist-max, the cells
+within that straight distance of an earlier target (a geodesic is never shorter). After `MAX_REJECTIONS`
+drops the placement is tried afresh with a new goal. Objects are also kept apart in the plane: targets at
+least `TARGET_SEPARATION` from the goal and each other, the container at least `OBJECT_CLEARANCE` from the
+goal and the targets, and the start at least `OBJECT_CLEARANCE` from every object, so no two cylinders
+overlap and the agent never starts inside one.
 
 Sampling keeps `SAMPLING_MARGIN` (a millimetre) inside every geodesic bound, so an episode still passes
-its checks on a machine whose floating point differs in the last bits; `validate_episode` recomputes every
-exact distance and checks the bounds themselves, G_ref, its greedy order and G_ref^R
-(`scenes.reference`).
+its checks on a machine whose floating point differs in the last bits; `validation.validate_episode`
+recomputes every exact distance and checks the bounds themselves, G_ref, its greedy order and G_ref^R.
 
 Determinism: episode ``i`` of ``(split, level, K, seed)`` draws from its own PCG64 stream seeded with
 ``(EPISODE_GENERATOR_VERSION, split, level, K, seed, i)``: it is the same whichever process makes it and
@@ -42,7 +41,6 @@ from longhot_mjx.scenes.field_cache import GeodesicCache, scene_cache
 from longhot_mjx.scenes.geodesics import Source, VisibilityGraph, scene_graph
 from longhot_mjx.scenes.levels import TaskLevel, get_level
 from longhot_mjx.scenes.objects import K_MAX, TARGET_NAMES
-from longhot_mjx.scenes.occupancy import OccupancyGrid
 from longhot_mjx.scenes.records import (
     EPISODE_GENERATOR_VERSION,
     K_MIN,
@@ -70,70 +68,6 @@ MAX_PLACEMENT_TRIES = 20
 MAX_SCENE_DRAWS = 8
 
 _TWO_PI = 2 * math.pi
-
-
-# ---------------------------------------------------------------------------------------------------------
-# Reference routes and paths
-
-
-def reference_waypoints(ep: Episode) -> np.ndarray:
-    """float64 ``(K + 3, 2)``: start, container, the targets in G_ref order, goal."""
-    return np.vstack([ep.start_position, ep.container, ep.targets[list(ep.reference_order)], ep.goal])
-
-
-def geodesic_path(grid: OccupancyGrid, start_xy: np.ndarray, goal_xy: np.ndarray) -> np.ndarray:
-    """A shortest path for pictures: float64 ``(M, 2)`` from `start_xy` to `goal_xy`.
-
-    Steepest descent over the 8 neighbours on the goal's geodesic field (largest decrease per metre);
-    should it stall, the shortest path of the 8-connected cell graph (scipy Dijkstra) is used instead.
-
-    Raises:
-      EpisodeError: if either end is off the navigable cells or they are not connected.
-    """
-    start_xy, goal_xy = np.asarray(start_xy, np.float64), np.asarray(goal_xy, np.float64)
-    for name, p in (("start", start_xy), ("goal", goal_xy)):
-        if not bool(grid.is_navigable(p)):
-            raise EpisodeError(f"geodesic_path: {name} {tuple(np.round(p, 3))} is not navigable")
-    field = grid.geodesic_field(goal_xy).astype(np.float64)
-    src, dst = tuple(grid.to_cell(start_xy)), tuple(grid.to_cell(goal_xy))
-    if not np.isfinite(field[src]):
-        raise EpisodeError("geodesic_path: start and goal are not connected")
-    h, w = field.shape
-    steps = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx]
-    cells = [src]
-    cur = src
-    while cur != dst:
-        best, best_rate = None, 0.0
-        for dy, dx in steps:
-            n = (cur[0] + dy, cur[1] + dx)
-            if 0 <= n[0] < h and 0 <= n[1] < w and np.isfinite(field[n]):
-                rate = (field[cur] - field[n]) / math.hypot(dy, dx)
-                if rate > best_rate:
-                    best, best_rate = n, rate
-        if best is None or len(cells) > h * w:
-            cells = _graph_path(grid, src, dst)
-            break
-        cells.append(best)
-        cur = best
-    pts = grid.to_world(np.asarray(cells))
-    return np.vstack([start_xy, pts[1:-1], goal_xy]) if len(pts) > 1 else np.vstack([start_xy, goal_xy])
-
-
-def _graph_path(grid: OccupancyGrid, src: tuple[int, int], dst: tuple[int, int]) -> list[tuple[int, int]]:
-    """Cells of a shortest 8-connected path (scipy Dijkstra with predecessors)."""
-    from scipy.sparse.csgraph import dijkstra
-
-    idx, cells, graph = grid.cell_graph()
-    _, pred = dijkstra(graph, directed=False, indices=int(idx[dst]), return_predecessors=True)
-    path, node = [], int(idx[src])
-    while node >= 0:
-        path.append(tuple(int(c) for c in cells[node]))
-        node = int(pred[node])
-    return path
-
-
-# ---------------------------------------------------------------------------------------------------------
-# Sampling
 
 
 def _key(text: str) -> int:
