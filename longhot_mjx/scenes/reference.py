@@ -22,8 +22,9 @@ visited so far, over the visibility graph's nodes, the start, and points on each
 - a route that only touches a region's circle and turns there does so at a circle point; each such point
   of the route found is then slid along its circle to its best place between its neighbours
   (`_ReachRoute._refine`), which makes it exact for that route. What remains is the chance that the
-  spacing (19.6 cm) hides a better route of another shape: against 512 points per circle, 1.8 cm at most
-  and 1 mm on average over 100 default test episodes (``docs/geodesics.md``).
+  spacing (29.5 cm at R = 1.5 m) hides a better route of another shape: against 512 points per circle, on
+  the 200 held-out episodes of ``bench/bench_geodesics.py``, +0.3 mm at the median, +3.6 cm at p99 and
+  +8.9 cm at most (``docs/geodesics.md``).
 
 Every route the graph holds is feasible, so G_ref^R is never below the true minimum over routes in this
 order (up to the visibility graph's own bound), and never above G_ref.
