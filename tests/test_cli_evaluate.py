@@ -8,6 +8,7 @@ import pytest
 
 from longhot_mjx import cli
 from longhot_mjx.env.metrics import METRIC_NAMES
+from longhot_mjx.scenes.records import EPISODE_GENERATOR_VERSION
 
 
 def read(path):
@@ -32,6 +33,7 @@ def test_evaluate_scripted_is_deterministic(tmp_path, capsys):
     check_doc(a, "scripted", 3)
     assert a["records"] == b["records"]
     assert a["success"]["mean"] == 1.0  # the ground-truth agent solves these
+    assert a["source"]["dataset_version"] == EPISODE_GENERATOR_VERSION
     assert "Success" in capsys.readouterr().out
 
 

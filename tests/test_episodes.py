@@ -20,7 +20,7 @@ from longhot_mjx.scenes.geodesics import VisibilityGraph, arc_excess
 from longhot_mjx.scenes.levels import TaskLevel, get_level, load_levels, parse_levels
 from longhot_mjx.scenes.objects import K_MAX, OBJECT_RADIUS, TARGET_NAMES
 from longhot_mjx.scenes.picture_paths import geodesic_path, reference_waypoints
-from longhot_mjx.scenes.records import Episode
+from longhot_mjx.scenes.records import EPISODE_GENERATOR_VERSION, Episode, dataset_version
 from longhot_mjx.scenes.reference import compute_reference, reach_route_length
 from longhot_mjx.scenes.splits import SPLITS, load_grid, load_plan
 from longhot_mjx.scenes.validation import validate_episode
@@ -313,6 +313,14 @@ def _tiny_episode(order, g_ref) -> Episode:
         reference_order=order,
         g_ref_r=g_ref,
     )
+
+
+def test_dataset_version_of_a_list_of_episodes():
+    ep = _tiny_episode((0, 1, 2), 1.0)
+    old = Episode(**{**vars(ep), "generator_version": "1"})
+    assert dataset_version([ep, ep]) == EPISODE_GENERATOR_VERSION == "2"
+    assert dataset_version([ep, old]) == "1, 2"  # a mixture is named, never hidden
+    assert dataset_version([]) is None and dataset_version([object()]) is None
 
 
 # -- validation --------------------------------------------------------------------------------------------

@@ -16,6 +16,7 @@ from longhot_mjx.agents.networks import NetworkConfig, random_params
 from longhot_mjx.env.objectnav import ObjectNavConfig
 from longhot_mjx.env.pool import build_pool
 from longhot_mjx.evaluation.objectnav import evaluate_objectnav_pool, navigation_tasks, object_names
+from longhot_mjx.scenes.records import EPISODE_GENERATOR_VERSION
 from longhot_mjx.training.checkpoint import save_checkpoint
 from longhot_mjx.training.ppo import TrainConfig
 
@@ -62,6 +63,7 @@ def test_objectnav_command_writes_metrics_and_refuses_what_does_not_apply(nav_ch
     assert cli.main([*argv, "--out", str(tmp_path / "a")]) == 0
     doc = json.loads((tmp_path / "a" / "metrics.json").read_text())
     assert doc["method"] == "objectnav" and doc["episodes"] == 1 and doc["tasks"] == len(doc["records"]) > 0
+    assert doc["source"]["dataset_version"] == EPISODE_GENERATOR_VERSION
     lo, hi = doc["success"]["ci95"]
     assert lo <= doc["success"]["mean"] <= hi and set(doc["by_object"]) <= {"target", "container", "goal"}
     assert sum(v["tasks"] for v in doc["by_object"].values()) == doc["tasks"]

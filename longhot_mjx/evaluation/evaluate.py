@@ -34,6 +34,7 @@ from longhot_mjx.evaluation.rollout import (
 )
 from longhot_mjx.evaluation.video import check_video_request, write_episode_videos
 from longhot_mjx.files import write_json  # noqa: F401 (re-exported: commands write metrics.json with it)
+from longhot_mjx.scenes.records import dataset_version
 
 
 def evaluate_pool(
@@ -100,9 +101,9 @@ def with_range(
     """`source` with ``"range": [start, stop]`` and ``"of": size`` when only a part of it ran, and the
     `episodes`' generator version as ``"dataset_version"`` (the version G_ref and G_ref^R come from)."""
     source = dict(source or {})
-    versions = sorted({str(v) for ep in episodes if (v := getattr(ep, "generator_version", None))})
-    if versions:
-        source["dataset_version"] = versions[0] if len(versions) == 1 else ", ".join(versions)
+    version = dataset_version(episodes)
+    if version is not None:
+        source["dataset_version"] = version
     if episode_range is not None:
         source["range"] = [int(episode_range[0]), int(episode_range[1])]
         source["of"] = int(size)

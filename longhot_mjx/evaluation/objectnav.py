@@ -29,6 +29,7 @@ from longhot_mjx.env.metrics import mean_ci95
 from longhot_mjx.env.objectnav import METRIC_NAMES, ObjectNavEnv, near_start
 from longhot_mjx.env.pool import EpisodePool, build_pool
 from longhot_mjx.evaluation.rollout import batch_schedule
+from longhot_mjx.scenes.records import dataset_version
 
 #: Aggregated metrics of an object-nav evaluation (each record holds all of `METRIC_NAMES`).
 NAV_TABLE = ("success", "spl")
@@ -101,6 +102,12 @@ def evaluate_objectnav_pool(
     return records, dataclasses.asdict(config)
 
 
+def with_version(source: dict[str, Any] | None, episodes: Sequence[Any]) -> dict[str, Any]:
+    """`source` with the `episodes`' dataset version as ``"dataset_version"`` (when they carry one)."""
+    version = dataset_version(episodes)
+    return {**(source or {}), **({"dataset_version": version} if version is not None else {})}
+
+
 def evaluate_objectnav_episodes(
     episodes: Sequence[Any],
     checkpoint: str,
@@ -121,7 +128,7 @@ def evaluate_objectnav_episodes(
         "tasks": len(records),
         "commit": provenance.commit(),
         "device": provenance.device(),
-        "source": source or {},
+        "source": with_version(source, episodes),
         "env_config": config,
     }
     doc.update({k: mean_ci95([r[k] for r in records], binary=k == "success") for k in NAV_TABLE})

@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -39,6 +39,14 @@ YAW_DECIMALS = 6
 EPISODE_ID_RE = re.compile(
     r"^(?P<split>[a-z]+)-(?P<level>[a-z]+)-k(?P<k>\d+)-s(?P<seed>\d+)-(?P<index>\d{6,})$"
 )
+
+
+def dataset_version(episodes: Iterable[Any]) -> str | None:
+    """The dataset (generator) version of `episodes` as a metrics document records it (``"2"``; several
+    distinct versions joined by ", "), or None when no episode carries one (objects with some of
+    `Episode`'s fields only)."""
+    versions = sorted({str(v) for ep in episodes if (v := getattr(ep, "generator_version", None))})
+    return ", ".join(versions) if versions else None
 
 
 def episode_id(split: str, level: str, num_objects: int, seed: int, index: int) -> str:
