@@ -137,8 +137,8 @@ def test_objectnav_policy_has_three_actions():
 
 
 def test_bad_kind_and_inputs_raise():
-    with pytest.raises(ConfigError, match="unknown agent .projneuralmap.; known: nomap"):
-        make_network("projneuralmap")
+    with pytest.raises(ConfigError, match="unknown agent .smt.; known: nomap"):
+        make_network("smt")
     env = EnvConfig(num_objects=2, resolution=16)
     with pytest.raises(ConfigError, match="too small"):
         init_params("nomap", NetworkConfig(hidden_size=8), env, jax.random.PRNGKey(0))

@@ -9,12 +9,14 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from pathlib import Path
 
+import flax.linen as nn
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from envkit import tiny_env, tiny_episode
-from longhot_mjx.agents.networks import NetworkConfig
+from longhot_mjx.agents.networks import ActorCritic, NetworkConfig
 from longhot_mjx.env.objectnav import ObjectNavConfig, ObjectNavEnv
 from longhot_mjx.env.pool import build_pool
 from longhot_mjx.errors import CheckpointError, ConfigError
@@ -100,6 +102,34 @@ def test_gradient_microbatches_give_the_same_update(trainer):
     )
     with pytest.raises(ValueError, match="grad_microbatches"):
         dataclasses.replace(trainer.config, grad_microbatches=3)
+
+
+class DictCarryNet(ActorCritic):
+    """The flat network with its GRU state inside a dict beside a second per-world leaf (a step counter
+    of shape (B, 3)): the same function of the same parameters through a pytree carry."""
+
+    @nn.compact
+    def __call__(self, carry, obs, resets):
+        h, logits, value = super().__call__(carry["h"], obs, resets)
+        n = jnp.where(resets[-1][:, None], 0.0, carry["n"]) + resets.shape[0]
+        return {"h": h, "n": n}, logits, value
+
+    def initial_carry(self, batch):
+        return {"h": super().initial_carry(batch), "n": jnp.zeros((batch, 3), jnp.float32)}
+
+
+def test_pytree_carry_gives_the_same_update(trainer):
+    """A pytree carry (init, rollout, minibatch selection, gradient slices) trains exactly as the (B, H)
+    array the flat agents use: same parameters, losses and GRU state."""
+    cfg = dataclasses.replace(trainer.config, grad_microbatches=2)
+    plain = make_train(cfg, trainer.env.unwrapped)
+    tree = make_train(cfg, trainer.env.unwrapped, network=DictCarryNet(kind=cfg.agent, config=cfg.network))
+    a, ma = plain.update(plain.init(jax.random.PRNGKey(6)))
+    b, mb = tree.update(tree.init(jax.random.PRNGKey(6)))
+    assert jax.tree.all(jax.tree.map(lambda x, y: bool(np.array_equal(x, y)), a.params, b.params))
+    assert {k: float(v) for k, v in ma.items()} == {k: float(v) for k, v in mb.items()}
+    np.testing.assert_array_equal(np.asarray(a.carry), np.asarray(b.carry["h"]))
+    assert b.carry["n"].shape == (16, 3) and float(b.carry["n"].max()) >= 1.0
 
 
 @pytest.mark.parametrize("name", ["nomap", "oraclemap_occ", "oraclemap_occ_obj", "objectnav"])

@@ -1,10 +1,11 @@
 """The registry of agent kinds: what each trainable network reads, does and needs from its env.
 
 An `AgentKind` is everything the rest of the package asks about an agent by name: the task it acts in
-(the transport env or HTP's object-nav env, each with its config class, loader and env class), its action
-count, the inputs of its network (state vectors, how many oracle-map channels), and the env settings it
-needs (``oracle_map``). Training, checkpoints, networks and evaluation look a kind up here instead of
-branching on its name; a new kind is one `register_kind` call (plus its network inputs, if new).
+(the transport env, OracleMap-Waypoints' decision env over it, or HTP's object-nav env, each with its config
+class, loader and env class), its action count, the inputs of its network (images or not, state vectors,
+odometry, how many oracle-map channels), which network module builds it, and the env settings it needs
+(``oracle_map``). Training, checkpoints, networks and evaluation look a kind up here instead of branching on
+its name; a new kind is one `register_kind` call (plus its network inputs, if new).
 
     from longhot_mjx.agents.kinds import agent_kind
     kind = agent_kind("oraclemap_occ_obj")
@@ -26,6 +27,7 @@ from longhot_mjx.env.objectnav import (
     load_objectnav_config,
 )
 from longhot_mjx.env.transport import TransportEnv
+from longhot_mjx.env.waypoints import NUM_DECISIONS, WaypointsConfig, WaypointsEnv, load_waypoints_config
 from longhot_mjx.errors import ConfigError
 
 
@@ -34,7 +36,7 @@ class Task:
     """An env family agents act in.
 
     Attributes:
-      name: ``transport`` or ``objectnav``.
+      name: ``transport``, ``waypoints`` or ``objectnav``.
       config_class, load_config, env_class: its env config, the loader of its config files
         (``load_config(path, overrides)``) and its env (``env_class(pool, config)``).
       state_shapes: config -> {observation key: shape} of its non-visual state vectors.
@@ -56,6 +58,15 @@ TRANSPORT = Task(
     TransportEnv,
     state_shapes=lambda c: {"hand": (c.num_objects + 1,), "goal_state": (c.num_objects,)},
     episode_objects=lambda train, env: env.num_objects,
+)
+# OracleMap-Waypoints' decision env: one action = a waypoint bin x {Pickup, Drop}, up to t_k transport steps.
+WAYPOINTS = Task(
+    "waypoints",
+    WaypointsConfig,
+    load_waypoints_config,
+    WaypointsEnv,
+    state_shapes=TRANSPORT.state_shapes,
+    episode_objects=TRANSPORT.episode_objects,
 )
 # Object-nav episodes are transport episodes whose objects are the navigation targets; K is the train
 # config's `objectnav_num_objects`.
@@ -82,6 +93,10 @@ class AgentKind:
       map_channels: oracle-map channels it reads (0: none; 1: occupancy; 2: occupancy and objects).
       env_overrides: env settings (config field -> value) it needs; `check_env` enforces them.
       description: one line for listings.
+      network: the module that builds its network: ``flat`` (`agents.networks.ActorCritic`) or
+        ``projneural`` (`agents.projneural.ProjNeuralActorCritic`).
+      reads_images: its network reads RGB-D (the env must render); OracleMap-Waypoints reads none.
+      reads_odometry: its network reads the ``odometry`` observation (ProjNeuralMap's pose).
     """
 
     name: str
@@ -91,6 +106,9 @@ class AgentKind:
     map_channels: int = 0
     env_overrides: tuple[tuple[str, Any], ...] = ()
     description: str = ""
+    network: str = "flat"
+    reads_images: bool = True
+    reads_odometry: bool = False
 
     @property
     def method_name(self) -> str:
@@ -108,13 +126,14 @@ class AgentKind:
         return self.task.env_class(pool, config)
 
     def check_env(self, config: Any) -> None:
-        """Raise `ConfigError` unless `config` is of its task, renders RGB-D and has its overrides."""
+        """Raise `ConfigError` unless `config` is of its task, renders RGB-D (if read) and has its
+        overrides."""
         if not isinstance(config, self.task.config_class):
             raise ConfigError(
                 f"agent {self.name!r} needs a {self.task.config_class.__name__}, "
                 f"got a {type(config).__name__}"
             )
-        if not config.render:
+        if self.reads_images and not config.render:
             raise ConfigError(f"agent {self.name!r} reads RGB-D: the env config needs render=true")
         for key, want in self.env_overrides:
             if getattr(config, key) != want:
@@ -178,6 +197,30 @@ register_kind(
 )
 register_kind(
     AgentKind(
+        "oraclemap_waypoints",
+        WAYPOINTS,
+        NUM_DECISIONS,
+        _TRANSPORT_STATE,
+        map_channels=2,
+        env_overrides=(("oracle_map", "occ_obj"),),
+        description="OracleMap-Waypoints: a waypoint bin x {Pickup, Drop} every t_k steps from the oracle map",
+        reads_images=False,
+    )
+)
+register_kind(
+    AgentKind(
+        "projneuralmap",
+        TRANSPORT,
+        NUM_ACTIONS,
+        _TRANSPORT_STATE,
+        env_overrides=(("oracle_map", "none"),),
+        description="ProjNeuralMap: NoMap plus a top-down map of projected image features in its carry",
+        network="projneural",
+        reads_odometry=True,
+    )
+)
+register_kind(
+    AgentKind(
         "objectnav",
         OBJECTNAV,
         NUM_NAV_ACTIONS,
@@ -186,4 +229,13 @@ register_kind(
     )
 )
 
-__all__ = ["AGENT_KINDS", "OBJECTNAV", "TRANSPORT", "AgentKind", "Task", "agent_kind", "register_kind"]
+__all__ = [
+    "AGENT_KINDS",
+    "OBJECTNAV",
+    "TRANSPORT",
+    "WAYPOINTS",
+    "AgentKind",
+    "Task",
+    "agent_kind",
+    "register_kind",
+]

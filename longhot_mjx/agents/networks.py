@@ -1,11 +1,14 @@
 """The flat recurrent agents of docs/task.md §7 as flax linen modules (jittable).
 
-`make_network(kind, config)` builds an `ActorCritic` for one of `KINDS`:
+`make_network(kind, config)` builds the network of one of `KINDS` (the module its `agents.kinds` entry
+names: an `ActorCritic` here, or ProjNeuralMap's `agents.projneural.ProjNeuralActorCritic`):
 
   nomap              RGB-D CNN (kernels 8/4/3, strides 4/2/1, channels 32/64/32 -> Dense 512), O_h and O_g
                      -> Dense 32 each, previous-action embedding 32, GRU core, policy and value heads.
   oraclemap_occ      nomap plus the oracle map encoder on one map channel (occupancy classes).
   oraclemap_occ_obj  nomap plus the oracle map encoder on two map channels (occupancy and object classes).
+  oraclemap_waypoints  oraclemap_occ_obj without the RGB-D CNN (it reads the map, O_h, O_g and its previous
+                     decision), 200 actions: a waypoint bin x {Pickup, Drop} (`env.waypoints`).
   objectnav          HTP's object-nav policy: the RGB-D CNN, the one-hot target -> Dense 32, previous-action
                      embedding, GRU, three actions (FORWARD, TURN_LEFT, TURN_RIGHT) on `ObjectNavEnv`.
 
@@ -16,7 +19,8 @@ folded into its kernel (`FoldedConv`), the same function of the same parameters 
 
 Calling convention (time-major, as the PPO rollout stores it):
 
-  carry   float32 (B, H)          the GRU state (`initial_carry`)
+  carry   float32 (B, H)          the GRU state (`initial_carry`; a network's own `initial_carry(batch)`
+                                  method gives its carry, a pytree for ProjNeuralMap)
   obs     dict of (T, B, ...)     the transport env's observations (see `env.transport`)
   resets  bool    (T, B)          True where obs[t] starts a new episode: the carry is zeroed before step t
   ->      (carry (B, H), logits float32 (T, B, A), value float32 (T, B))
@@ -27,7 +31,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from collections.abc import Mapping, Sequence
-from typing import Literal
+from typing import Any, Literal
 
 import flax.linen as nn
 import jax
@@ -65,11 +69,27 @@ class NetworkConfig:
     #: Arithmetic of the RGB-D and map encoders: "bfloat16" runs their convolutions and Dense layers in
     #: bfloat16 (parameters, GRU, heads and losses stay float32), for GPUs with bfloat16 tensor cores.
     compute_dtype: Literal["float32", "bfloat16"] = "float32"
+    #: ProjNeuralMap's allocentric map (`agents.projneural`): cells per side G, cell edge (m; MultiON's
+    #: 0.8), and the side in cells of the egocentric crop its map encoder reads (MultiON's 51). 176 cells of
+    #: 0.8 m reach 70 m from the start pose in every direction, the diagonal of the largest scenes.
+    neural_map_cells: int = 176
+    neural_map_cell: float = 0.8
+    neural_map_crop: int = 51
 
     def __post_init__(self) -> None:
-        for name in ("hidden_size", "visual_features", "state_features", "action_embedding", "map_embedding"):
+        for name in (
+            "hidden_size",
+            "visual_features",
+            "state_features",
+            "action_embedding",
+            "map_embedding",
+            "neural_map_cells",
+            "neural_map_crop",
+        ):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if not self.neural_map_cell > 0:
+            raise ValueError(f"neural_map_cell must be positive, got {self.neural_map_cell}")
         if self.cnn_padding not in ("VALID", "SAME"):
             raise ValueError(f"cnn_padding must be VALID or SAME, got {self.cnn_padding!r}")
         if self.max_depth <= 0:
@@ -99,6 +119,9 @@ class ConvEncoder(nn.Module):
     features: int
     padding: str = "VALID"
     dtype: str = "float32"
+    #: Also return the last convolution's ReLU output, float32 (N, H', W', channels[-1]) (ProjNeuralMap
+    #: projects it onto its map): the call gives (features, feature map).
+    return_features: bool = False
 
     @nn.compact
     def __call__(self, x: jnp.ndarray, tables: Sequence[jnp.ndarray] | None = None) -> jnp.ndarray:
@@ -127,8 +150,10 @@ class ConvEncoder(nn.Module):
                     name=f"Conv_{i}",
                 )(x)
             x = nn.relu(x)
+        fmap = x
         x = x.reshape(x.shape[0], -1)
-        return nn.relu(_dense(self.features, dtype=self.dtype)(x)).astype(jnp.float32)
+        out = nn.relu(_dense(self.features, dtype=self.dtype)(x)).astype(jnp.float32)
+        return (out, fmap.astype(jnp.float32)) if self.return_features else out
 
 
 class FoldedConv(nn.Module):
@@ -249,19 +274,17 @@ class ActorCritic(nn.Module):
         cfg = self.config
         t, b = resets.shape
         flat = {k: v.reshape((t * b, *v.shape[2:])) for k, v in obs.items()}
-        rgb = flat["rgb"].astype(jnp.float32) / 255.0
-        depth = flat["depth"].astype(jnp.float32) / cfg.max_depth
-        visual = ConvEncoder(
-            (8, 4, 3), (4, 2, 1), (32, 64, 32), cfg.visual_features, cfg.cnn_padding, cfg.compute_dtype
-        )(jnp.concatenate([rgb, depth], axis=-1))
         kind = agent_kind(self.kind)
+        feats = []
+        if kind.reads_images:
+            feats.append(visual_encoder(cfg)(rgbd_input(flat, cfg)))
         num_actions = kind.num_actions
         prev = Embedding(num_actions + 1, cfg.action_embedding, name="Embed_0")(
             flat["prev_action"].astype(jnp.int32) + 1
         )
         # Each state vector through its own Dense layer (Dense_0, Dense_1, ... in the kind's order).
         states = [nn.relu(_dense(cfg.state_features)(flat[k].astype(jnp.float32))) for k in kind.state_inputs]
-        feats = [visual, *states, prev]
+        feats += [*states, prev]
         if kind.map_channels:
             m = flat["map"]
             channels = kind.map_channels
@@ -282,16 +305,55 @@ class ActorCritic(nn.Module):
         value = _dense(1, 1.0)(y)[..., 0]
         return carry, logits, value
 
+    def initial_carry(self, batch: int) -> jnp.ndarray:
+        """float32 (batch, hidden_size) zeros (`initial_carry`)."""
+        return initial_carry(batch, self.config)
 
-def make_network(kind: str, config: NetworkConfig | None = None) -> ActorCritic:
-    """The `ActorCritic` of agent `kind` (a registered `agents.kinds` name)."""
-    agent_kind(kind)
-    return ActorCritic(kind=kind, config=config or NetworkConfig())
+
+def rgbd_input(flat: Mapping[str, jnp.ndarray], config: NetworkConfig) -> jnp.ndarray:
+    """float32 (N, R, R, 4): RGB / 255 and depth / max_depth of observations flattened to (N, ...)."""
+    rgb = flat["rgb"].astype(jnp.float32) / 255.0
+    depth = flat["depth"].astype(jnp.float32) / config.max_depth
+    return jnp.concatenate([rgb, depth], axis=-1)
+
+
+def visual_encoder(config: NetworkConfig, **kwargs) -> ConvEncoder:
+    """The RGB-D CNN of every image-reading agent (kernels 8/4/3, strides 4/2/1, channels 32/64/32, Dense
+    `visual_features`)."""
+    return ConvEncoder(
+        (8, 4, 3),
+        (4, 2, 1),
+        (32, 64, 32),
+        config.visual_features,
+        config.cnn_padding,
+        config.compute_dtype,
+        **kwargs,
+    )
+
+
+def make_network(kind: str, config: NetworkConfig | None = None) -> nn.Module:
+    """The network of agent `kind` (a registered `agents.kinds` name): the module its kind names."""
+    spec = agent_kind(kind)
+    config = config or NetworkConfig()
+    if spec.network == "projneural":
+        from longhot_mjx.agents.projneural import ProjNeuralActorCritic
+
+        return ProjNeuralActorCritic(kind=kind, config=config)
+    if spec.network != "flat":
+        raise ConfigError(f"agent {kind!r}: unknown network module {spec.network!r}")
+    return ActorCritic(kind=kind, config=config)
 
 
 def initial_carry(batch: int, config: NetworkConfig) -> jnp.ndarray:
-    """float32 (batch, hidden_size) zeros: the GRU state at the start of every episode."""
+    """float32 (batch, hidden_size) zeros: the GRU state at the start of every episode (the flat networks'
+    carry; `network_carry` gives any kind's)."""
     return jnp.zeros((batch, config.hidden_size), jnp.float32)
+
+
+def network_carry(kind: str, batch: int, config: NetworkConfig) -> Any:
+    """The carry (a pytree of per-world arrays, leading axis `batch`) of agent `kind`'s network at the start
+    of every episode."""
+    return make_network(kind, config).initial_carry(batch)
 
 
 def observation_spec(kind: str, env: EnvConfig | ObjectNavConfig) -> dict[str, jax.ShapeDtypeStruct]:
@@ -301,13 +363,14 @@ def observation_spec(kind: str, env: EnvConfig | ObjectNavConfig) -> dict[str, j
     if not isinstance(env, want):
         raise ConfigError(f"agent {kind!r} needs a {want.__name__}, got a {type(env).__name__}")
     r = env.resolution
-    spec = {
-        "rgb": jax.ShapeDtypeStruct((r, r, 3), jnp.uint8),
-        "depth": jax.ShapeDtypeStruct((r, r, 1), jnp.float32),
-        "prev_action": jax.ShapeDtypeStruct((), jnp.int32),
-    }
+    spec = {"prev_action": jax.ShapeDtypeStruct((), jnp.int32)}
+    if spec_of.reads_images:
+        spec["rgb"] = jax.ShapeDtypeStruct((r, r, 3), jnp.uint8)
+        spec["depth"] = jax.ShapeDtypeStruct((r, r, 1), jnp.float32)
     for key, shape in spec_of.task.state_shapes(env).items():
         spec[key] = jax.ShapeDtypeStruct(shape, jnp.float32)
+    if spec_of.reads_odometry:
+        spec["odometry"] = jax.ShapeDtypeStruct((3,), jnp.float32)
     if spec_of.map_channels:
         spec["map"] = jax.ShapeDtypeStruct((env.map_size, env.map_size, spec_of.map_channels), jnp.uint8)
     return spec
@@ -322,10 +385,10 @@ def dummy_obs(kind: str, env: EnvConfig | ObjectNavConfig, batch: int = 1) -> di
 
 def init_params(
     kind: str, config: NetworkConfig, env: EnvConfig | ObjectNavConfig, rng: jax.Array
-) -> tuple[ActorCritic, dict]:
+) -> tuple[nn.Module, dict]:
     """The network of `kind` and freshly initialised parameters for observations of `env`."""
     net = make_network(kind, config)
-    params = net.init(rng, initial_carry(1, config), dummy_obs(kind, env), jnp.zeros((1, 1), bool))
+    params = net.init(rng, net.initial_carry(1), dummy_obs(kind, env), jnp.zeros((1, 1), bool))
     return net, params
 
 

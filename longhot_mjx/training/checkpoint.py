@@ -39,7 +39,6 @@ from longhot_mjx.agents.networks import (
     ActorCritic,
     NetworkConfig,
     init_params,
-    initial_carry,
     make_network,
 )
 from longhot_mjx.config import config_from_dict, save_config_json, to_dict
@@ -307,9 +306,10 @@ class LoadedPolicy:
     def network_config(self) -> NetworkConfig:
         return self.info.train_config.network
 
-    def initial_carry(self, batch: int) -> jnp.ndarray:
-        """float32 (batch, hidden_size) zeros."""
-        return initial_carry(batch, self.network_config)
+    def initial_carry(self, batch: int) -> Any:
+        """The network's carry at the start of an episode (float32 (batch, hidden_size) zeros for the flat
+        agents; a pytree for ProjNeuralMap)."""
+        return self.network.initial_carry(batch)
 
     def act(
         self,

@@ -2,7 +2,7 @@
 
 `make_train(config, env)` gives a `Trainer`:
 
-  init(rng) -> RunnerState                      params, optimiser state, env batch, GRU carry, counters
+  init(rng) -> RunnerState                      params, optimiser state, env batch, network carry, counters
   update(runner) -> (RunnerState, metrics)      jitted: a `num_steps` rollout over `num_envs` worlds
                                                 (`lax.scan`), GAE, `update_epochs` x `num_minibatches`
                                                 Adam steps on minibatches of whole worlds
@@ -14,6 +14,13 @@ Per-update metrics (float32 scalars): ``episodes`` finished in the rollout, thei
 and every entry of the env's ``info["episode_metrics"]`` (``success`` ... of docs/task.md §6 for
 transport), the mean per step of each reward term (``reward/<term>``), the fraction of each action
 (``action_frac/<id>``), ``env_steps`` so far, the loss terms, and, from `train`, ``steps_per_second``.
+An env whose one step runs several transport steps (OracleMap-Waypoints' decisions, `env.waypoints`) says
+how many in ``info["primitive_steps"]``; the update then also reports ``primitive_steps``, their number in
+its rollout (and `train` ``primitive_steps_per_second``).
+
+The network's carry is any pytree of per-world arrays (leading axis B): the flat agents' GRU state
+(B, H), or ProjNeuralMap's GRU state and neural map; the network zeroes it where an episode starts, the
+rollout keeps it between steps, and each minibatch starts from its worlds' carries at the rollout's start.
 The learning rate and the clip range decay linearly to zero over ``total_env_steps`` when ``anneal_lr`` /
 ``anneal_clip`` are set (MultiON's linear decays).
 
@@ -47,7 +54,7 @@ from flax import struct
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from longhot_mjx.agents.kinds import AGENT_KINDS, agent_kind
-from longhot_mjx.agents.networks import NetworkConfig, initial_carry, make_network
+from longhot_mjx.agents.networks import NetworkConfig, make_network
 from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.objectnav import ObjectNavConfig, ObjectNavEnv
 from longhot_mjx.env.transport import TransportEnv
@@ -143,12 +150,13 @@ def load_train_config(path: str | os.PathLike | None = None, overrides: Iterable
 
 @struct.dataclass
 class RunnerState:
-    """Everything a run carries from one update to the next (a pytree; B = num_envs, H = hidden size).
+    """Everything a run carries from one update to the next (a pytree; B = num_envs).
 
     Attributes:
       params, opt_state: network parameters and the optax state.
       env_state: the batched brax `State` (B worlds).
-      carry: float32 (B, H) GRU state before ``env_state.obs``.
+      carry: the network's carry before ``env_state.obs``: a pytree of (B, ...) arrays (the flat agents'
+        float32 (B, H) GRU state).
       resets: bool (B,) True where ``env_state.obs`` starts an episode.
       episode_return: float32 (B,) return so far of each world's current episode.
       rng: the run's PRNG key.
@@ -158,7 +166,7 @@ class RunnerState:
     params: Any
     opt_state: Any
     env_state: State
-    carry: jnp.ndarray
+    carry: Any
     resets: jnp.ndarray
     episode_return: jnp.ndarray
     rng: jax.Array
@@ -180,6 +188,8 @@ class Transition:
     episode_metrics: dict[str, jnp.ndarray]
     #: The env's per-step reward terms (``reward/<term>`` of ``state.metrics``).
     reward_terms: dict[str, jnp.ndarray]
+    #: int32 transport steps the env step ran (1 unless the env reports ``info["primitive_steps"]``).
+    primitive_steps: jnp.ndarray
 
 
 @dataclasses.dataclass(frozen=True)
@@ -228,9 +238,10 @@ class Trainer:
             t0 = time.perf_counter()
             runner, metrics = self.update(runner)
             metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
-            metrics["steps_per_second"] = (
-                self.config.num_envs * self.config.num_steps / (time.perf_counter() - t0)
-            )
+            seconds = time.perf_counter() - t0
+            metrics["steps_per_second"] = self.config.num_envs * self.config.num_steps / seconds
+            if "primitive_steps" in metrics:
+                metrics["primitive_steps_per_second"] = metrics["primitive_steps"] / seconds
             history.append(metrics)
             if callback is not None:
                 callback(int(metrics["update"]), metrics)
@@ -277,13 +288,21 @@ def _check_devices(config: TrainConfig, devices: Sequence[jax.Device] | None) ->
     return devices
 
 
-def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | None = None) -> Trainer:
+def make_train(
+    config: TrainConfig,
+    env: Env,
+    devices: Sequence[jax.Device] | None = None,
+    network: nn.Module | None = None,
+) -> Trainer:
     """A `Trainer` of `config.agent` on `env` (one unbatched world: `TransportEnv`; batched here), its
-    worlds split over `devices` (default: all local devices; see the module docstring)."""
+    worlds split over `devices` (default: all local devices; see the module docstring).
+
+    `network`: a module to train instead of the agent's own (same calling convention and an
+    ``initial_carry(batch)`` method), e.g. to test the carry handling."""
     agent_kind(config.agent).check_env(env.unwrapped.config)
     devices = _check_devices(config, devices)
     benv = make_batched_env(env, config.num_envs)
-    net = make_network(config.agent, config.network)
+    net = make_network(config.agent, config.network) if network is None else network
     num_actions = agent_kind(config.agent).num_actions
     tx = make_optimizer(config)
     b, t, m = config.num_envs, config.num_steps, config.num_minibatches
@@ -298,7 +317,7 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
         env_state = benv.reset(jax.random.split(k_env, b))
         params = net.init(
             k_params,
-            initial_carry(b, config.network),
+            net.initial_carry(b),
             jax.tree.map(lambda x: x[None], env_state.obs),
             jnp.ones((1, b), bool),
         )
@@ -306,7 +325,7 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
             params=params,
             opt_state=tx.init(params),
             env_state=env_state,
-            carry=initial_carry(b, config.network),
+            carry=net.initial_carry(b),
             resets=jnp.ones((b,), bool),
             episode_return=jnp.zeros((b,), jnp.float32),
             rng=rng,
@@ -334,6 +353,7 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
             episode_return=ep_return,
             episode_metrics=dict(state.info["episode_metrics"]),
             reward_terms={k: v for k, v in state.metrics.items() if k.startswith("reward/")},
+            primitive_steps=state.info.get("primitive_steps", jnp.ones_like(action)),
         )
         runner = runner.replace(
             env_state=state,
@@ -427,7 +447,7 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
                 take = lambda x: _select_minibatch(x, sel, axis=1)  # noqa: E731
                 (loss, aux), grads = grad_fn(
                     params,
-                    _select_minibatch(carry0, sel, axis=0),
+                    jax.tree.map(lambda x: _select_minibatch(x, sel, axis=0), carry0),
                     jax.tree.map(take, traj),
                     take(adv),
                     take(ret),
@@ -465,6 +485,8 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
         for a in range(num_actions):
             metrics[f"action_frac/{a}"] = (traj.action == a).mean()
         metrics["env_steps"] = (runner.update * (b * t)).astype(jnp.float32)
+        if "primitive_steps" in runner.env_state.info:
+            metrics["primitive_steps"] = traj.primitive_steps.sum().astype(jnp.float32)
         metrics["update"] = runner.update.astype(jnp.float32)
         metrics["clip_eps"] = jnp.asarray(clip_eps, jnp.float32)
         return runner, metrics
@@ -478,7 +500,7 @@ def make_train(config: TrainConfig, env: Env, devices: Sequence[jax.Device] | No
         params=jax.tree.map(lambda _: replicated, abstract.params),
         opt_state=jax.tree.map(lambda _: replicated, abstract.opt_state),
         env_state=jax.tree.map(layout, abstract.env_state),
-        carry=layout(abstract.carry),
+        carry=jax.tree.map(layout, abstract.carry),
         resets=layout(abstract.resets),
         episode_return=layout(abstract.episode_return),
         rng=replicated,
