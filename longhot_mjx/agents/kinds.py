@@ -203,7 +203,7 @@ register_kind(
         _TRANSPORT_STATE,
         map_channels=2,
         env_overrides=(("oracle_map", "occ_obj"),),
-        description="OracleMap-Waypoints: a waypoint bin x {Pickup, Drop} every t_k steps from the oracle map",
+        description="OracleMap-Waypoints: a waypoint bin x {Pickup, Drop} per t_k steps, from the oracle map",
         reads_images=False,
     )
 )

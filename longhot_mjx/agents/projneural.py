@@ -98,8 +98,9 @@ def project_features(
     cell_size: float,
     max_depth: float,
 ) -> jnp.ndarray:
-    """The map (G, G, C) after one frame: the scatter-max of the frame's pixel features (from `fmap`, (h, w,
-    C)) into the cells of its valid depth points (`depth` (R, R) at `pose`); points off the map are dropped."""
+    """The map (G, G, C) after one frame: the scatter-max of the frame's pixel features (from `fmap`,
+    (h, w, C)) into the cells of its valid depth points (`depth` (R, R) at `pose`); points off the map are
+    dropped."""
     g = nmap.shape[0]
     pts, valid = project_points(depth, pose, max_depth)
     ij = map_cell_of(pts, g, cell_size)

@@ -211,9 +211,9 @@ def plan_action(
     turns = jnp.arange(n) - n // 2 + 1  # e.g. -5 .. 6 turn steps (0: straight on)
     headings = yaw + turns * jnp.deg2rad(config.turn_degrees)
     nxt = xy[None, :] + config.forward_step * jnp.stack([jnp.cos(headings), jnp.sin(headings)], axis=-1)
-    blocked = jax.vmap(lambda p: analytic_collides(p, pool.box_min[ep], pool.box_max[ep], pool.box_valid[ep]))(
-        nxt
-    )
+    blocked = jax.vmap(
+        lambda p: analytic_collides(p, pool.box_min[ep], pool.box_max[ep], pool.box_valid[ep])
+    )(nxt)
     values = jnp.where(blocked, jnp.inf, field_value(plan, nxt, cs))
     # Small turns win near-ties (1 mm per turn step), so the agent does not dither.
     best = turns[jnp.argmin(values + 1e-3 * jnp.abs(turns))]
