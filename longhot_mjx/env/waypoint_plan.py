@@ -39,6 +39,7 @@ from flax import struct
 
 from longhot_mjx.env.collision import analytic_collides
 from longhot_mjx.env.config import DROP, FORWARD, PICKUP, TURN_LEFT, TURN_RIGHT, EnvConfig
+from longhot_mjx.env.observations import map_points
 from longhot_mjx.env.pool import EpisodePool
 from longhot_mjx.env.rules import WorldState
 
@@ -86,22 +87,16 @@ def bins_per_side(num_bins: int) -> int:
     return n
 
 
-def bin_offsets(num_bins: int, bin_range: float) -> jnp.ndarray:
-    """float32 (M, 2): (ahead, left) metres of each bin's centre in the agent's frame."""
-    n = bins_per_side(num_bins)
-    s = bin_range / n
-    idx = jnp.arange(num_bins)
-    r, c = idx // n, idx % n
-    return jnp.stack([(n / 2 - r - 0.5) * s, (n / 2 - c - 0.5) * s], axis=-1).astype(jnp.float32)
-
-
 def decode_decision(
     decision: jnp.ndarray, pose: jnp.ndarray, num_bins: int, bin_range: float
 ) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """(world point float32 (2,), high-level action int32 ()) of decision int () at `pose` (x, y, yaw)."""
-    ahead, left = bin_offsets(num_bins, bin_range)[decision % num_bins]
-    c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
-    point = pose[:2] + jnp.stack([ahead * c - left * s, ahead * s + left * c])
+    """(world point float32 (2,), high-level action int32 ()) of decision int () at `pose` (x, y, yaw).
+
+    The bins' centres are those of an n x n oracle map of extent `bin_range` (`map_points`), bin r * n + c
+    its cell (r, c), so the bins and the oracle map share one layout.
+    """
+    n = bins_per_side(num_bins)
+    point = map_points(pose, n, bin_range).reshape(num_bins, 2)[decision % num_bins]
     act = jnp.where(decision < num_bins, PICKUP, DROP).astype(jnp.int32)
     return point.astype(jnp.float32), act
 
@@ -247,7 +242,6 @@ __all__ = [
     "UNREACHED",
     "Controller",
     "Plan",
-    "bin_offsets",
     "bins_per_side",
     "controller_step",
     "decode_decision",
