@@ -250,7 +250,7 @@ def test_tiny_run_learns_and_not_without_a_learning_rate(lr):
     # Untrained (near-uniform over 200 decisions) it picks the target in ~10% of episodes, return ~-0.25;
     # learning to choose Pickup on a bin near the target and then bins towards the goal adds >= 1.
     hist = _tiny_run(lr)
-    untrained, final = hist[0]["episode_return"], mean_return(hist[-5:])
+    untrained, final = mean_return(hist[:5]), mean_return(hist[-5:])
     picked = np.mean([h["picked"] for h in hist[-5:]])
     print(f"waypoints tiny run lr={lr:g}: untrained {untrained:.3f}, final {final:.3f}, picked {picked:.2f}")
     assert all(h["primitive_steps"] > 16 * 8 for h in hist)  # decisions run several transport steps
