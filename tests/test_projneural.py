@@ -3,7 +3,9 @@ zeroed at episode starts, the read-out turns with the agent, and a tiny run lear
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -19,9 +21,14 @@ from longhot_mjx.agents.projneural import (
     project_points,
 )
 from longhot_mjx.env.config import EnvConfig
+from longhot_mjx.env.transport import TransportEnv
+from longhot_mjx.env.wrappers import VmapWrapper
+from longhot_mjx.evaluation.evaluate import rollout_batch
+from longhot_mjx.evaluation.registry import get_method
 from longhot_mjx.render.camera import CameraConfig
 from longhot_mjx.render.raycast import pixel_slopes
-from longhot_mjx.training.ppo import TrainConfig, make_train, mean_return
+from longhot_mjx.training.checkpoint import save_runner
+from longhot_mjx.training.ppo import TrainConfig, load_task_config, load_train_config, make_train, mean_return
 
 G, CELL = 32, 0.8
 
@@ -130,6 +137,27 @@ def test_shapes_carry_and_reset():
     assert count_params(params) > 0
 
 
+def test_train_config_loads():
+    cfg = load_train_config(Path(__file__).resolve().parents[1] / "configs" / "train" / "projneuralmap.yaml")
+    env = load_task_config(cfg)
+    assert cfg.agent == "projneuralmap" and env.render and env.oracle_map == "none"
+    assert (cfg.network.neural_map_cells, cfg.network.neural_map_cell, cfg.network.neural_map_crop) == (
+        112,
+        0.8,
+        51,
+    )
+    assert (cfg.lr, cfg.clip_eps, cfg.update_epochs, cfg.num_steps, cfg.total_env_steps) == (
+        2.5e-4,
+        0.2,
+        2,
+        128,
+        40_000_000,
+    )
+    # The map encoder's 51-cell crop: 24 -> 22 -> 21 cells after its VALID convolutions.
+    shapes = jax.eval_shape(lambda k: init_params(cfg.agent, cfg.network, env, k)[1], jax.random.PRNGKey(0))
+    assert shapes["params"]["ConvEncoder_1"]["Dense_0"]["kernel"].shape == (21 * 21 * 32, 256)
+
+
 UPDATES = 12
 
 
@@ -151,13 +179,15 @@ def _tiny_run(lr: float):
         lr=lr,
         update_epochs=4,
     )
-    return make_train(cfg, env).train(jax.random.PRNGKey(0))[1]
+    trainer = make_train(cfg, env)
+    runner, hist = trainer.train(jax.random.PRNGKey(0))
+    return trainer, runner, hist
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("lr", [1e-3, 1e-9])
-def test_tiny_run_learns_and_not_without_a_learning_rate(lr):
-    hist = _tiny_run(lr)
+def test_tiny_run_learns_and_not_without_a_learning_rate(lr, tmp_path):
+    trainer, runner, hist = _tiny_run(lr)
     untrained, final = mean_return(hist[:5]), mean_return(hist[-5:])
     picked = np.mean([h["picked"] for h in hist[-5:]])
     print(
@@ -165,7 +195,18 @@ def test_tiny_run_learns_and_not_without_a_learning_rate(lr):
     )
     # Untrained it picks the target in about a third of the episodes (return ~0.85 over the first five
     # updates); walking up to it and picking, then carrying it, is worth >= 1 more (2.06 at lr 1e-3).
-    if lr > 1e-6:
-        assert final > untrained + 0.8 and picked > 0.7, (untrained, final, picked)
-    else:
+    if lr < 1e-6:
         assert final < untrained + 0.4 and picked < 0.6, (untrained, final, picked)
+        return
+    assert final > untrained + 0.8 and picked > 0.7, (untrained, final, picked)
+    # `longhot evaluate`'s method from a checkpoint (the map in the policy's carry): it picks the target.
+    trained_env = trainer.env.unwrapped
+    path = save_runner(tmp_path / "ck", runner, trainer.config, trained_env.config)
+    pool = trained_env.pool
+    policy = get_method("projneuralmap").build()(pool, trained_env.config, str(path))
+    venv = VmapWrapper(TransportEnv(pool, dataclasses.replace(trained_env.config, **policy.env_overrides)))
+    out = jax.jit(lambda e, k: rollout_batch(venv, policy, e, k))(
+        jnp.zeros(8, jnp.int32), jax.random.PRNGKey(1)
+    )
+    print(f"evaluated: picked {float(out['picked'].mean()):.2f} of 32")
+    assert float(out["picked"].mean()) >= 0.7

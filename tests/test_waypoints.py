@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -17,7 +18,7 @@ import scipy.sparse.csgraph
 
 from envkit import tiny_episode
 from longhot_mjx.agents.networks import NetworkConfig, observation_spec
-from longhot_mjx.env.config import DROP, PICKUP
+from longhot_mjx.env.config import DROP, PICKUP, EnvConfig
 from longhot_mjx.env.observations import map_points
 from longhot_mjx.env.pool import build_pool
 from longhot_mjx.env.rules import HELD
@@ -31,10 +32,14 @@ from longhot_mjx.env.waypoint_plan import (
 )
 from longhot_mjx.env.waypoints import NUM_BINS, NUM_DECISIONS, WaypointsConfig, WaypointsEnv
 from longhot_mjx.env.wrappers import VmapWrapper
-from longhot_mjx.errors import LongHotError
+from longhot_mjx.errors import ConfigError, LongHotError
+from longhot_mjx.evaluation.evaluate import rollout_batch
+from longhot_mjx.evaluation.registry import get_method
 from longhot_mjx.evaluation.waypoints_policy import idle_controller, waypoints_step
-from longhot_mjx.training.ppo import TrainConfig, make_train, mean_return
+from longhot_mjx.training.checkpoint import save_runner
+from longhot_mjx.training.ppo import TrainConfig, load_task_config, load_train_config, make_train, mean_return
 
+CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "train"
 CFG = WaypointsConfig(num_objects=3, render=False, oracle_map="occ_obj", collision="analytic")
 
 
@@ -214,6 +219,17 @@ def test_per_step_controller_acts_as_the_decision_env(env, step):
     assert int(boundaries[-1].step) > len(decisions)  # decisions of several steps were compared
 
 
+def test_train_config_loads():
+    cfg = load_train_config(CONFIGS / "oraclemap_waypoints.yaml")
+    env = load_task_config(cfg)
+    assert cfg.agent == "oraclemap_waypoints" and isinstance(env, WaypointsConfig)
+    assert (env.render, env.oracle_map, env.decision_steps, env.bin_range) == (False, "occ_obj", 8, 5.0)
+    assert (cfg.lr, cfg.clip_eps, cfg.update_epochs, cfg.num_steps, cfg.gamma) == (2.5e-4, 0.2, 2, 128, 0.99)
+    assert cfg.total_env_steps * env.decision_steps == 40_000_000
+    with pytest.raises(ConfigError, match="oracle_map='occ_obj'"):
+        load_task_config(load_train_config(CONFIGS / "oraclemap_waypoints.yaml", ["env_overrides=[]"]))
+
+
 def test_observation_spec_has_no_images():
     spec = observation_spec("oraclemap_waypoints", CFG)
     assert set(spec) == {"prev_action", "hand", "goal_state", "map"} and spec["map"].shape == (64, 64, 2)
@@ -241,20 +257,34 @@ def _tiny_run(lr: float):
         num_minibatches=2,
         ent_coef=0.003,
     )
-    return make_train(train, env).train(jax.random.PRNGKey(0))[1]
+    trainer = make_train(train, env)
+    runner, hist = trainer.train(jax.random.PRNGKey(0))
+    return trainer, runner, hist
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("lr", [3e-3, 1e-9])
-def test_tiny_run_learns_and_not_without_a_learning_rate(lr):
+def test_tiny_run_learns_and_not_without_a_learning_rate(lr, tmp_path):
     # Untrained (near-uniform over 200 decisions) it picks the target in ~10% of episodes, return ~-0.25;
     # learning to choose Pickup on a bin near the target and then bins towards the goal adds >= 1.
-    hist = _tiny_run(lr)
+    trainer, runner, hist = _tiny_run(lr)
     untrained, final = mean_return(hist[:5]), mean_return(hist[-5:])
     picked = np.mean([h["picked"] for h in hist[-5:]])
     print(f"waypoints tiny run lr={lr:g}: untrained {untrained:.3f}, final {final:.3f}, picked {picked:.2f}")
     assert all(h["primitive_steps"] > 16 * 8 for h in hist)  # decisions run several transport steps
-    if lr > 1e-6:
-        assert final > untrained + 1.0 and picked > 0.5, (untrained, final, picked)
-    else:
+    if lr < 1e-6:
         assert final < untrained + 0.5 and picked < 0.3, (untrained, final, picked)
+        return
+    assert final > untrained + 1.0 and picked > 0.5, (untrained, final, picked)
+    # `longhot evaluate`'s method, from a checkpoint, one transport step at a time: it picks the target too.
+    trained_env = trainer.env.unwrapped
+    path = save_runner(tmp_path / "ck", runner, trainer.config, trained_env.config)
+    pool = trained_env.pool
+    base = EnvConfig(num_objects=1, max_steps=24, collision="analytic")
+    policy = get_method("oraclemap-waypoints").build()(pool, base, str(path))
+    venv = VmapWrapper(TransportEnv(pool, dataclasses.replace(base, **policy.env_overrides)))
+    out = jax.jit(lambda e, k: rollout_batch(venv, policy, e, k))(
+        jnp.zeros(8, jnp.int32), jax.random.PRNGKey(1)
+    )
+    print(f"evaluated: picked {float(out['picked'].mean()):.2f} of 32")
+    assert float(out["picked"].mean()) >= 0.6 and bool(jnp.all(out["steps"] == 24))

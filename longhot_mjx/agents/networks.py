@@ -70,9 +70,10 @@ class NetworkConfig:
     #: bfloat16 (parameters, GRU, heads and losses stay float32), for GPUs with bfloat16 tensor cores.
     compute_dtype: Literal["float32", "bfloat16"] = "float32"
     #: ProjNeuralMap's allocentric map (`agents.projneural`): cells per side G, cell edge (m; MultiON's
-    #: 0.8), and the side in cells of the egocentric crop its map encoder reads (MultiON's 51). 176 cells of
-    #: 0.8 m reach 70 m from the start pose in every direction, the diagonal of the largest scenes.
-    neural_map_cells: int = 176
+    #: 0.8), and the side in cells of the egocentric crop its map encoder reads (MultiON's 51). 112 cells
+    #: of 0.8 m reach 44.8 m from the start pose along both axes: every point of a standard scene (sides
+    #: of at most 30 m, diagonals of at most 42.4 m).
+    neural_map_cells: int = 112
     neural_map_cell: float = 0.8
     neural_map_crop: int = 51
 

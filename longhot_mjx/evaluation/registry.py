@@ -183,6 +183,32 @@ for _kind, _folder, _what in (
             build=_flat(_kind),
         )
     )
+def _waypoints() -> Any:
+    from longhot_mjx.evaluation.waypoints_policy import waypoints_policy
+
+    return waypoints_policy
+
+
+# The two baselines below have no shipped checkpoint yet: they need --checkpoint.
+register_method(
+    Method(
+        "oraclemap-waypoints",
+        "flat",
+        "OracleMap-Waypoints: a waypoint bin x {Pickup, Drop} every t_k steps from the Occ+Obj map, "
+        "reached by a distance-field path follower",
+        agent_kind="oraclemap_waypoints",
+        build=_waypoints,
+    )
+)
+register_method(
+    Method(
+        "projneuralmap",
+        "flat",
+        "ProjNeuralMap: NoMap plus MultiON's top-down map of projected image features",
+        agent_kind="projneuralmap",
+        build=_flat("projneuralmap"),
+    )
+)
 for _suffix, _oracle, _colour, _what in (
     ("", False, False, "HTP-NearestFrontier: F_O closeness and the PPO object-nav policy"),
     ("-oracle-closeness", True, False, "HTP-NearestFrontier with F_O's ground-truth labels (privileged)"),

@@ -1,0 +1,54 @@
+# OracleMap-Waypoints (docs/task.md §7.8): recurrent PPO over waypoint decisions, each a bin of the 5 m x 5 m
+# square around the agent x {Pickup, Drop}, reached by the path follower of longhot_mjx/env/waypoint_plan.py
+# inside the jitted env step (longhot_mjx/env/waypoints.py). Loaded with
+# longhot_mjx.training.ppo.load_train_config(path, overrides); unlisted keys keep TrainConfig's defaults.
+agent: oraclemap_waypoints
+# The decision env: the packaged configs/env/transport.yaml with these overrides. The agent reads the
+# Occ+Obj oracle map, O_h, O_g and its previous decision, no image: nothing is rendered. The decision
+# settings (WaypointsConfig): t_k = decision_steps transport steps per decision at most, the bins' square
+# (bin_range, m), the arrival distance (m) at which the bin's PICKUP / DROP is taken, and the planner's
+# crop (field_cells of the grid's 0.1 m cells) and its most relaxation sweeps (docs/task.md §7.8 says why).
+env_config: null
+env_overrides:
+  - render=false
+  - oracle_map=occ_obj
+  - collision=analytic
+  - decision_steps=8
+  - bin_range=5.0
+  - arrive_distance=0.4
+  - field_cells=80
+  - field_iterations=160
+# Training episodes: sample_episodes(split, level, num_episodes, K, episode_seed).
+split: train
+level: default
+num_episodes: 1000
+episode_seed: 0
+seed: 0
+# Worlds stepped together (sized for one H100/H200; on a CPU pass e.g. num_envs=64) and rollout length in
+# decisions (128 decisions run up to 1,024 transport steps).
+num_envs: 2048
+num_steps: 128
+# PPO steps are decisions here: 5M decisions run at most 40M transport steps (the flat agents' budget);
+# the updates report the transport steps actually run as primitive_steps.
+total_env_steps: 5000000
+# MultiON's PPO hyper-parameters (docs/task.md §7), as the flat agents; gamma discounts per decision.
+update_epochs: 2
+num_minibatches: 16
+# As OracleMap (Occ+Obj): the map encoder's activations of a 128-world minibatch are summed over 4 slices.
+grad_microbatches: 4
+lr: 2.5e-4
+anneal_lr: true
+clip_eps: 0.2
+anneal_clip: true
+gamma: 0.99
+gae_lambda: 0.95
+ent_coef: 0.01
+vf_coef: 0.5
+max_grad_norm: 0.2
+network:
+  hidden_size: 512
+  state_features: 32
+  action_embedding: 32
+  map_embedding: 16
+  map_features: 256
+  cnn_padding: VALID
