@@ -1,11 +1,15 @@
 """End-to-end PPO training throughput: env + rendering + policy inference + the PPO update, env steps/s.
 
-For each batch size, one `Trainer` of the given train config (its episode pool built once) runs `--updates`
-updates after a first, compiling one; each timed update ends when its metrics reach the host. The rate is
-num_envs x num_steps / (median update time). Printed and appended as JSON lines with the device and commit.
+For each train config and batch size, one `Trainer` (its episode pool built once per config) runs
+`--updates` updates after a first, compiling one; each timed update ends when its metrics reach the host.
+The rate is env steps per update / (median update time), the env steps being transport steps: num_envs x
+num_steps for the flat agents, the ``primitive_steps`` an update reports for OracleMap-Waypoints (whose one
+PPO step is a decision of up to t_k transport steps; the row also gives its decisions per second). Several
+configs in one call run one after the other on the same device (e.g. a baseline beside NoMap). Printed and
+appended as JSON lines with the device and commit.
 
-    python bench/bench_train.py --config configs/train/nomap.yaml --worlds 1024 2048 4096 [--updates 3]
-        [--episodes 200] [--workers 16] [--out results.jsonl] [--memory] [KEY=VALUE ...]
+    python bench/bench_train.py --config configs/train/nomap.yaml [more configs] --worlds 1024 2048 4096
+        [--updates 3] [--episodes 200] [--workers 16] [--out results.jsonl] [--memory] [KEY=VALUE ...]
 
 With ``--memory`` each update is only compiled and XLA's memory analysis of it reported (bytes of arguments,
 outputs and temporaries), e.g. to size ``grad_microbatches`` for a device. With ``--flops`` no env is built:
@@ -30,7 +34,7 @@ from longhot_mjx.training.ppo import build_env, load_train_config, make_train
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--config", required=True)
+    ap.add_argument("--config", required=True, nargs="+", help="train config(s), timed one after the other")
     ap.add_argument("overrides", nargs="*")
     ap.add_argument("--worlds", type=int, nargs="+", default=[2048])
     ap.add_argument("--updates", type=int, default=3)
@@ -45,11 +49,16 @@ def main() -> None:
     ap.add_argument("--flops", action="store_true", help="only the network's forward FLOPs per observation")
     args = ap.parse_args()
 
-    if args.flops:
-        cfg = load_train_config(args.config, args.overrides)
-        append_json_line(args.out, flops_row(cfg))
-        return
-    base = load_train_config(args.config, [*args.overrides, f"num_episodes={args.episodes}"])
+    for config in args.config:
+        if args.flops:
+            append_json_line(args.out, flops_row(load_train_config(config, args.overrides)))
+        else:
+            bench_config(config, args)
+
+
+def bench_config(path: str, args: argparse.Namespace) -> None:
+    """Time (or, with ``--memory``, compile and measure) the updates of one train config."""
+    base = load_train_config(path, [*args.overrides, f"num_episodes={args.episodes}"])
     env = build_env(base, workers=args.workers)
     for worlds in args.worlds:
         minibatches = max(1, min(base.num_minibatches, worlds // 128))
@@ -58,7 +67,10 @@ def main() -> None:
         if args.memory:
             append_json_line(args.out, memory_row(cfg, trainer))
             continue
-        compile_s, times, _ = time_updates(trainer, jax.random.PRNGKey(0), args.updates)
+        compile_s, times, history = time_updates(trainer, jax.random.PRNGKey(0), args.updates)
+        ppo_steps = worlds * cfg.num_steps
+        # Transport steps per update: the decision env reports them; a flat agent's are its PPO steps.
+        env_steps = statistics.median(h.get("primitive_steps", ppo_steps) for h in history[1:] or history)
         row = {
             "bench": "train",
             "agent": cfg.agent,
@@ -68,9 +80,11 @@ def main() -> None:
             "update_epochs": cfg.update_epochs,
             "resolution": trainer.env.unwrapped.config.resolution,
             "compute_dtype": cfg.network.compute_dtype,
-            "env_steps_per_update": worlds * cfg.num_steps,
+            "env_steps_per_update": env_steps,
+            "ppo_steps_per_update": ppo_steps,
             "median_update_s": statistics.median(times),
-            "env_steps_per_s": worlds * cfg.num_steps / statistics.median(times),
+            "env_steps_per_s": env_steps / statistics.median(times),
+            "ppo_steps_per_s": ppo_steps / statistics.median(times),
             "first_update_s": compile_s,
             "devices": len(trainer.devices),
             "device": provenance.device(),
@@ -105,13 +119,13 @@ def flops_row(cfg, batch: int = 256) -> dict:
     """XLA's count of the forward pass's floating-point operations per observation of `cfg`'s network."""
     import jax.numpy as jnp
 
-    from longhot_mjx.agents.networks import count_params, dummy_obs, init_params, initial_carry
+    from longhot_mjx.agents.networks import count_params, dummy_obs, init_params
     from longhot_mjx.training.ppo import load_task_config
 
     env_config = load_task_config(cfg)
     net, params = init_params(cfg.agent, cfg.network, env_config, jax.random.PRNGKey(0))
     obs = dummy_obs(cfg.agent, env_config, batch)
-    carry, resets = initial_carry(batch, cfg.network), jnp.ones((1, batch), bool)
+    carry, resets = net.initial_carry(batch), jnp.ones((1, batch), bool)
     cost = jax.jit(net.apply).lower(params, carry, obs, resets).compile().cost_analysis()
     cost = cost[0] if isinstance(cost, list | tuple) else cost
     row = {
