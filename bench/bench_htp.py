@@ -24,8 +24,9 @@ import numpy as np
 from longhot_mjx import provenance
 from longhot_mjx.env.config import load_env_config
 from longhot_mjx.env.pool import build_pool
-from longhot_mjx.evaluation.htp import HTP_METHODS, RunStats, evaluate_htp_pool, make_setup
+from longhot_mjx.evaluation.htp import RunStats, evaluate_htp_pool, make_setup
 from longhot_mjx.evaluation.htp_step import CONTROL_ROWS, init_batch, step_controls
+from longhot_mjx.evaluation.registry import htp_method_names
 from longhot_mjx.files import append_json_line
 from longhot_mjx.scenes.episodes import sample_episodes
 
@@ -34,9 +35,11 @@ def warm_up(setup, pool, sizes) -> None:
     """Compile the init and step programs for each group size."""
     for m in sorted(set(sizes)):
         idx = jnp.zeros(m, jnp.int32)
-        batch, _ = init_batch(setup.spec, pool, setup.params, idx, idx)
+        batch, _ = init_batch(setup.spec, setup.spec.make_env(pool), setup.params, idx, idx)
         controls = jnp.zeros((len(CONTROL_ROWS), m), jnp.int32)
-        out = step_controls(setup.spec, pool, setup.params, batch, controls, jax.random.PRNGKey(0))[1]
+        out = step_controls(
+            setup.spec, setup.spec.make_env(pool), setup.params, batch, controls, jax.random.PRNGKey(0)
+        )[1]
         jax.block_until_ready(out)
 
 
@@ -75,7 +78,7 @@ def measure(
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
-        "--method", choices=sorted(HTP_METHODS), default="htp-nearest-frontier-oracle-closeness-colour-nav"
+        "--method", choices=htp_method_names(), default="htp-nearest-frontier-oracle-closeness-colour-nav"
     )
     ap.add_argument("--checkpoint", default=None, help="object-nav checkpoint (methods that need one)")
     ap.add_argument("--closeness", default=None, help="F_O checkpoint (methods that need one)")

@@ -43,7 +43,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from longhot_mjx.agents.kinds import agent_kind
-from longhot_mjx.agents.networks import (
+from longhot_mjx.agents.layers import (
     ConvEncoder,
     Embedding,
     NetworkConfig,
@@ -53,8 +53,8 @@ from longhot_mjx.agents.networks import (
     visual_encoder,
 )
 from longhot_mjx.env.observations import map_points
-from longhot_mjx.render.camera import HFOV_DEG, CameraConfig
 from longhot_mjx.render.raycast import pixel_slopes
+from longhot_mjx.scenes.camera import HFOV_DEG, CameraConfig
 
 #: Heights (m) relative to the camera of the points that enter the map (MultiON's band).
 HEIGHT_BAND = (-0.5, 1.0)

@@ -92,7 +92,9 @@ def waypoints_policy(pool: EpisodePool, config: EnvConfig, checkpoint: str | Non
             "ctrl": idle_controller(batch, trained.field_cells),
         }
 
-    def act(state: State, carry: dict[str, Any], key: jax.Array) -> tuple[jnp.ndarray, dict[str, Any]]:
+    def act(
+        pool: EpisodePool, state: State, carry: dict[str, Any], key: jax.Array
+    ) -> tuple[jnp.ndarray, dict[str, Any]]:
         world = state.pipeline_state
         starts = world.step == 0
         prev = jnp.where(starts, -1, carry["prev"])
