@@ -18,6 +18,7 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 from longhot_mjx.env.config import NUM_ACTIONS, EnvConfig, load_env_config
+from longhot_mjx.env.multion import NUM_MULTION_ACTIONS, MultiONConfig, MultiONEnv, load_multion_config
 from longhot_mjx.env.objectnav import (
     NUM_NAV_ACTIONS,
     NUM_TARGET_SLOTS,
@@ -27,6 +28,7 @@ from longhot_mjx.env.objectnav import (
 )
 from longhot_mjx.env.transport import TransportEnv
 from longhot_mjx.errors import ConfigError
+from longhot_mjx.scenes.objects import K_MAX
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,11 +36,13 @@ class Task:
     """An env family agents act in.
 
     Attributes:
-      name: ``transport`` or ``objectnav``.
+      name: ``transport``, ``objectnav`` or ``multion``.
       config_class, load_config, env_class: its env config, the loader of its config files
         (``load_config(path, overrides)``) and its env (``env_class(pool, config)``).
       state_shapes: config -> {observation key: shape} of its non-visual state vectors.
       episode_objects: (train config, env config) -> K, the targets of the episodes it trains on.
+      training_pool: (train config, K, workers) -> the episode pool it trains on (host): the train
+        config's episodes sampled and pooled.
     """
 
     name: str
@@ -47,6 +51,34 @@ class Task:
     env_class: type
     state_shapes: Callable[[Any], dict[str, tuple[int, ...]]]
     episode_objects: Callable[[Any, Any], int]
+    training_pool: Callable[[Any, int, int], Any] = dataclasses.field(default=None)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        if self.training_pool is None:
+            object.__setattr__(self, "training_pool", _transport_pool)
+
+
+def _transport_pool(train: Any, k: int, workers: int) -> Any:
+    """Transport episodes `sample_episodes(split, level, num_episodes, K, episode_seed)`, pooled."""
+    from longhot_mjx.env.pool import build_pool
+    from longhot_mjx.scenes.episodes import sample_episodes
+
+    episodes = sample_episodes(
+        train.split, train.level, train.num_episodes, k, train.episode_seed, workers=workers
+    )
+    return build_pool(episodes, workers=workers)
+
+
+def _multion_pool(train: Any, m: int, workers: int) -> Any:
+    """m-ON episodes `sample_multion_episodes(split, num_episodes, m, episode_seed)`, pooled (the train
+    config's `level` does not apply)."""
+    from longhot_mjx.env.multion_pool import build_multion_pool
+    from longhot_mjx.scenes.multion_episodes import sample_multion_episodes
+
+    episodes = sample_multion_episodes(
+        train.split, train.num_episodes, m, train.episode_seed, workers=workers
+    )
+    return build_multion_pool(episodes, workers=workers)
 
 
 TRANSPORT = Task(
@@ -66,6 +98,16 @@ OBJECTNAV = Task(
     ObjectNavEnv,
     state_shapes=lambda c: {"target": (NUM_TARGET_SLOTS,)},
     episode_objects=lambda train, env: train.objectnav_num_objects,
+)
+# MultiON m-ON (docs/task.md §9): the current target's colour one-hot in place of O_h and O_g.
+MULTION = Task(
+    "multion",
+    MultiONConfig,
+    load_multion_config,
+    MultiONEnv,
+    state_shapes=lambda c: {"target": (K_MAX,)},
+    episode_objects=lambda train, env: env.num_objects,
+    training_pool=_multion_pool,
 )
 
 
@@ -186,4 +228,30 @@ register_kind(
     )
 )
 
-__all__ = ["AGENT_KINDS", "OBJECTNAV", "TRANSPORT", "AgentKind", "Task", "agent_kind", "register_kind"]
+for _name, _channels, _omap, _what in (
+    ("nomap_multion", 0, "none", "NoMap on m-ON: recurrent PPO on RGB-D and the current target's one-hot"),
+    ("oraclemap_occ_multion", 1, "occ", "NoMap on m-ON plus the ground-truth occupancy map"),
+    ("oraclemap_occ_obj_multion", 2, "occ_obj", "NoMap on m-ON plus the occupancy and target map"),
+):
+    register_kind(
+        AgentKind(
+            _name,
+            MULTION,
+            NUM_MULTION_ACTIONS,
+            ("target",),
+            map_channels=_channels,
+            env_overrides=(("oracle_map", _omap),),
+            description=_what,
+        )
+    )
+
+__all__ = [
+    "AGENT_KINDS",
+    "MULTION",
+    "OBJECTNAV",
+    "TRANSPORT",
+    "AgentKind",
+    "Task",
+    "agent_kind",
+    "register_kind",
+]

@@ -24,6 +24,8 @@ from typing import Any, Literal
 from longhot_mjx.errors import ConfigError
 
 Family = Literal["flat", "htp", "objectnav"]
+#: The tasks whose episodes a method runs on.
+TASKS = ("transport", "multion")
 
 #: The optional flags of `longhot evaluate` that only some methods accept, by family.
 FAMILY_FLAGS: dict[str, frozenset[str]] = {
@@ -53,6 +55,9 @@ class Method:
       build: a function returning the family's object: for ``flat`` a policy factory
         ``(pool, env_config, checkpoint) -> evaluation.methods.Policy``; for ``htp`` its
         `evaluation.htp_methods.HTPMethod`; unused for ``objectnav``.
+      task: the task its episodes come from: ``transport`` (Long-HOT) or ``multion`` (m-ON, whose
+        episodes, pools and evaluation are `scenes.multion_episodes`, `env.multion_pool` and
+        `evaluation.multion`).
     """
 
     name: str
@@ -63,10 +68,13 @@ class Method:
     default_checkpoint: str | None = None
     default_closeness: str | None = None
     build: Callable[[], Any] | None = None
+    task: Literal["transport", "multion"] = "transport"
 
     def __post_init__(self) -> None:
         if self.family not in FAMILY_FLAGS:
             raise ValueError(f"method {self.name!r}: family must be one of {', '.join(FAMILY_FLAGS)}")
+        if self.task not in TASKS:
+            raise ValueError(f"method {self.name!r}: task must be one of {', '.join(TASKS)}")
 
     @property
     def needs_checkpoint(self) -> bool:
@@ -151,6 +159,12 @@ def _scripted() -> Any:
     return scripted_policy
 
 
+def _multion_scripted() -> Any:
+    from longhot_mjx.evaluation.multion import multion_scripted_policy
+
+    return multion_scripted_policy
+
+
 def _htp(oracle_closeness: bool, colour_nav: bool) -> Callable[[], Any]:
     def build() -> Any:
         from longhot_mjx.evaluation.htp_methods import HTPMethod
@@ -201,6 +215,31 @@ for _suffix, _oracle, _colour, _what in (
             build=_htp(_oracle, _colour),
         )
     )
+# MultiON m-ON (docs/task.md §9): the same families on the MultiON task (`evaluation.multion`).
+register_method(
+    Method(
+        "scripted-multion",
+        "flat",
+        "m-ON: the privileged ground-truth agent (target positions, geodesic fields)",
+        build=lambda: _multion_scripted(),
+        task="multion",
+    )
+)
+for _kind, _what in (
+    ("nomap_multion", "m-ON NoMap: recurrent PPO on RGB-D and the current target's one-hot"),
+    ("oraclemap_occ_multion", "m-ON OracleMap (Occ): NoMap plus the ground-truth occupancy map"),
+    ("oraclemap_occ_obj_multion", "m-ON OracleMap (Occ+Obj): plus the targets on the map"),
+):
+    register_method(
+        Method(
+            _kind.replace("_", "-"),
+            "flat",
+            _what,
+            agent_kind=_kind,
+            build=_flat(_kind),
+            task="multion",
+        )
+    )
 register_method(
     Method(
         "objectnav",
@@ -215,6 +254,7 @@ __all__ = [
     "FAMILY_FLAGS",
     "METHODS",
     "Method",
+    "TASKS",
     "check_flags",
     "get_method",
     "register_method",

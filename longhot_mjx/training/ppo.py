@@ -520,16 +520,10 @@ def load_task_config(config: TrainConfig) -> EnvConfig | ObjectNavConfig:
 def build_env(config: TrainConfig, workers: int = 1) -> TransportEnv | ObjectNavEnv:
     """The training env of `config` (host): its env config, episodes sampled and pooled (`workers`
     processes), agent checked."""
-    from longhot_mjx.env.pool import build_pool
-    from longhot_mjx.scenes.episodes import sample_episodes
-
     kind = agent_kind(config.agent)
     env_config = load_task_config(config)
     k = kind.task.episode_objects(config, env_config)
-    episodes = sample_episodes(
-        config.split, config.level, config.num_episodes, k, config.episode_seed, workers=workers
-    )
-    return kind.make_env(build_pool(episodes, workers=workers), env_config)
+    return kind.make_env(kind.task.training_pool(config, k, workers), env_config)
 
 
 def mean_return(history: list[dict[str, float]]) -> float:
