@@ -19,6 +19,7 @@ HELP = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from longhot_mjx.commands.evaluate_multion import multion_method_names
     from longhot_mjx.evaluation.evaluate import POOL_EPISODES
     from longhot_mjx.evaluation.htp_methods import HTP_METHODS
     from longhot_mjx.evaluation.methods import METHODS
@@ -26,9 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--method",
         required=True,
-        choices=sorted(METHODS) + sorted(HTP_METHODS) + ["objectnav"],
+        choices=sorted(METHODS) + sorted(HTP_METHODS) + ["objectnav"] + multion_method_names(),
         help="method to evaluate (objectnav: HTP's object-nav policy on its own task, one navigation per "
-        "object of each episode)",
+        "object of each episode; *-multion: on MultiON m-ON episodes)",
     )
     parser.add_argument(
         "--checkpoint",
@@ -42,7 +43,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--level", choices=level_names(), default="default", help="task level (with --split)")
     parser.add_argument("--episodes", type=_positive, default=100, help="number of episodes (with --split)")
     parser.add_argument(
-        "--objects", type=_num_objects, default=4, help="targets per episode K (with --split)"
+        "--objects",
+        type=_num_objects,
+        default=None,
+        help="targets per episode K (with --split; default 4, MultiON methods 3)",
     )
     parser.add_argument(
         "--seed", type=_seed, default=0, help="episode seed (with --split) and policy seed (0..2^32-1)"
@@ -120,6 +124,13 @@ def run(args: argparse.Namespace) -> int:
     check_metrics_file(out)
     if args.video:
         check_out(Path(args.out) / "videos")
+    from longhot_mjx.commands.evaluate_multion import is_multion_method, refuse_multion_file, run_multion
+
+    if is_multion_method(args.method):
+        return run_multion(args, out)
+    refuse_multion_file(args)
+    if args.objects is None:
+        args.objects = 4
     if args.method == "objectnav":
         return _run_objectnav(args, out)
     if args.method not in HTP_METHODS:

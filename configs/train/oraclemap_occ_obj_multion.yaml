@@ -1,0 +1,46 @@
+# OracleMap (Occ+Obj) on MultiON 3-ON (docs/task.md §9.6): the flat recurrent PPO agent of
+# docs/task.md §7.3 with the current target's one-hot (8 colours) in place of O_h and O_g, and FOUND in
+# place of PICKUP / DROP. Loaded with longhot_mjx.training.ppo.load_train_config(path, overrides);
+# unlisted keys keep TrainConfig's defaults.
+agent: oraclemap_occ_obj_multion
+# The m-ON env: the packaged configs/env/multion.yaml (3-ON) with these overrides (64x64 RGB-D).
+env_config: null
+# Collision "analytic" is the exact disc-box test (equal to MJX's, tested) and ~10% faster.
+env_overrides: ["resolution=64", "render=true", "oracle_map=occ_obj", "collision=analytic"]
+# Training episodes: sample_multion_episodes(split, num_episodes, m, episode_seed), m the env's num_objects
+# (`level` does not apply to MultiON).
+split: train
+num_episodes: 1000
+episode_seed: 0
+seed: 0
+# Worlds stepped together (sized for one H100/H200; on a CPU pass e.g. num_envs=64) and rollout length.
+num_envs: 2048
+num_steps: 128
+# About 40M env steps: the Long-HOT recipe of the transport agents (docs/task.md §7.3).
+total_env_steps: 40000000
+# MultiON's PPO hyper-parameters (docs/task.md §7).
+update_epochs: 2
+# MultiON uses 4 minibatches of a 16-world batch; with 2,048 worlds, 16 minibatches of 128 worlds keep
+# 32 gradient steps per 262K-step update.
+num_minibatches: 16
+# The map encoder's activations of a 128-world minibatch overflowed an 80 GB H100 (a 35 GB buffer for
+# Occ+Obj): each minibatch's gradient is summed over 4 slices of 32 worlds, the same update.
+grad_microbatches: 4
+lr: 2.5e-4
+anneal_lr: true
+clip_eps: 0.2
+anneal_clip: true
+gamma: 0.99
+gae_lambda: 0.95
+ent_coef: 0.01
+vf_coef: 0.5
+max_grad_norm: 0.2
+network:
+  hidden_size: 512
+  visual_features: 512
+  state_features: 32
+  action_embedding: 32
+  map_embedding: 16
+  map_features: 256
+  cnn_padding: VALID
+  max_depth: 5.0

@@ -1,0 +1,76 @@
+"""`longhot evaluate` on m-ON episodes: the scripted privileged agent solves >= 95% of 3-ON episodes, a
+part run with --range gives the whole run's records, and the flags and files of the other task are
+refused with one-line errors."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from longhot_mjx import cli
+from longhot_mjx.scenes.dataset import dataset_path
+
+N, BATCH = 32, 16
+
+
+@pytest.fixture(scope="module")
+def scripted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("scripted")
+    argv = ["evaluate", "--method", "scripted-multion", "--split", "test", "--episodes", str(N)]
+    argv += ["--seed", "0", "--batch", str(BATCH), "--out", str(out)]
+    assert cli.main(argv) == 0
+    return json.loads((out / "metrics.json").read_text())
+
+
+def test_scripted_agent_solves_3on_episodes(scripted):
+    doc = scripted
+    assert doc["task"] == "multion" and doc["episodes"] == N and len(doc["records"]) == N
+    assert doc["source"] == {"task": "multion", "split": "test", "episodes": N, "objects": 3, "seed": 0}
+    assert doc["success"]["mean"] >= 0.95, doc["success"]
+    assert doc["env_config"]["num_objects"] == 3 and doc["env_config"]["max_steps"] == 2500
+    lo, hi = doc["success"]["ci95"]
+    assert lo <= doc["success"]["mean"] <= hi
+    for r in doc["records"]:
+        assert r["false_found"] == 0.0 and r["found"] == 3 * r["progress"]
+        assert 0.0 <= r["spl"] <= r["ppl"] <= 1.0 and r["steps"] <= 2500
+    assert doc["command"].startswith("longhot evaluate --method scripted-multion")
+    assert {"seed", "batch", "episodes_sha256"} <= set(doc["settings"])
+
+
+def test_a_range_gives_the_whole_runs_records(scripted, tmp_path):
+    argv = ["evaluate", "--method", "scripted-multion", "--split", "test", "--episodes", str(N)]
+    argv += ["--seed", "0", "--batch", str(BATCH), "--range", f"{BATCH}:{2 * BATCH}", "--out", str(tmp_path)]
+    assert cli.main(argv) == 0
+    part = json.loads((tmp_path / "metrics.json").read_text())
+    assert part["records"] == scripted["records"][BATCH : 2 * BATCH]
+    assert part["source"]["range"] == [BATCH, 2 * BATCH] and part["source"]["of"] == N
+
+
+def test_other_tasks_flags_and_files_are_refused(tmp_path, capsys):
+    base = ["evaluate", "--split", "test", "--episodes", "2", "--out", str(tmp_path / "o")]
+    cases = [
+        (["--method", "nomap-multion"], "needs a checkpoint folder"),
+        (["--method", "scripted-multion", "--early-termination"], "does not take --early-termination"),
+        (["--method", "scripted-multion", "--level", "hard"], "does not take --level"),
+    ]
+    for extra, expect in cases:
+        assert cli.main([*base, *extra]) == 2
+        err = capsys.readouterr().err
+        assert expect in err and err.count("\n") == 1, err
+    gen = ["generate", "--split", "test", "--episodes", "1", "--no-progress"]
+    assert cli.main([*gen, "--task", "multion", "--out", str(tmp_path / "m")]) == 0
+    assert cli.main([*gen, "--level", "default", "--out", str(tmp_path / "t")]) == 0
+    multion_file, transport_file = dataset_path(tmp_path / "m", "test"), dataset_path(tmp_path / "t", "test")
+    capsys.readouterr()
+    for method, path, expect in [
+        ("nomap", multion_file, "holds MultiON episodes"),
+        ("scripted-multion", transport_file, "is 'longhot-episodes', not 'longhot-multion-episodes'"),
+    ]:
+        argv = ["evaluate", "--method", method, "--episodes-file", str(path), "--out", str(tmp_path / "o")]
+        if method == "nomap":
+            argv += ["--checkpoint", str(tmp_path)]
+        assert cli.main(argv) == 2
+        err = capsys.readouterr().err
+        assert expect in err and err.count("\n") == 1, err
+    assert not (tmp_path / "o").exists()
