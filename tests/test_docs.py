@@ -89,9 +89,9 @@ def repository_texts() -> Iterator[tuple[str, str]]:
                 yield str(rel), (ROOT / rel).read_text(encoding="utf-8", errors="replace")
 
 
-def test_task_document_has_sections_1_to_8():
+def test_task_document_has_sections_1_to_9():
     top = {s for s in section_numbers(TASK.read_text(encoding="utf-8")) if "." not in s}
-    assert top == {str(n) for n in range(1, 9)}
+    assert top == {str(n) for n in range(1, 10)}
 
 
 def test_every_citation_names_a_section_of_the_task_document():
