@@ -12,6 +12,7 @@ from longhot_mjx import cli
 from longhot_mjx.scenes.dataset import dataset_path
 
 N, BATCH = 32, 16
+HTP = "htp-nearest-frontier"
 
 
 @pytest.fixture(scope="module")
@@ -53,6 +54,8 @@ def test_other_tasks_flags_and_files_are_refused(tmp_path, capsys):
         (["--method", "nomap-multion"], "needs a checkpoint folder"),
         (["--method", "scripted-multion", "--early-termination"], "does not take --early-termination"),
         (["--method", "scripted-multion", "--level", "hard"], "does not take --level"),
+        (["--method", f"{HTP}-oracle-closeness-colour-nav-multion", "--closeness", "x"], "take --closeness"),
+        (["--method", f"{HTP}-multion", "--processes", "2"], "does not take --processes"),
     ]
     for extra, expect in cases:
         assert cli.main([*base, *extra]) == 2

@@ -4,8 +4,9 @@
 ``--episodes-file`` with a file of `longhot generate --task multion`) runs a MultiON method on m-ON
 episodes and writes DIR/metrics.json: Success, Progress, SPL and PPL with their 95% intervals, the
 per-episode records, the settings and the command (docs/task.md §9.4). The flags that belong to the
-transport task or to HTP (`--early-termination`, `--closeness`, `--processes`, `--groups`, `--video`,
-`--level`) are refused.
+transport task or to the transport HTP's host loop (`--early-termination`, `--processes`, `--groups`,
+`--video`, `--level`, and `--closeness` but for the HTP methods with F_O) are refused. The HTP methods
+(``htp-...-multion``) run `evaluation.htp_multion`; the others `evaluation.multion`.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pathlib import Path
 
 from longhot_mjx.errors import ConfigError
 
-#: Flags of `longhot evaluate` that do not apply to a batched MultiON method.
+#: Flags of `longhot evaluate` that do not apply to a MultiON method (HTP's take --closeness).
 REFUSED = ("--early-termination", "--closeness", "--processes", "--groups", "--video", "--level")
 
 
@@ -60,21 +61,18 @@ def run_multion(args: argparse.Namespace, out: Path) -> int:
     from longhot_mjx.training.run import latest_checkpoint
 
     method = get_method(args.method)
-    given = [flag for flag in REFUSED if _given(args, flag)]
-    if method.family != "flat":
-        raise ConfigError(f"method {method.name!r} is not a batched MultiON method")
+    htp = method.family == "htp"
+    refused = [f for f in REFUSED if not (htp and f == "--closeness" and method.needs_closeness)]
+    given = [flag for flag in refused if _given(args, flag)]
     if given:
         raise ConfigError(f"method {method.name!r} (MultiON) does not take {', '.join(given)}")
     if not method.needs_checkpoint and args.checkpoint is not None:
         raise ConfigError(f"--checkpoint is for the learned methods; {method.name!r} takes none")
-    checkpoint, _ = resolve_checkpoints(method, args.checkpoint, None)
+    checkpoint, closeness = resolve_checkpoints(method, args.checkpoint, args.closeness if htp else None)
     checkpoint = None if checkpoint is None else str(latest_checkpoint(checkpoint))
     episodes, source = multion_episodes(args)
     config = load_multion_config(args.env_config, [f"num_objects={episodes[0].num_objects}", *args.set])
-    doc = evaluate_multion_episodes(
-        method.name,
-        episodes,
-        config,
+    common = dict(
         checkpoint=checkpoint,
         batch_size=args.batch,
         seed=args.seed,
@@ -83,7 +81,14 @@ def run_multion(args: argparse.Namespace, out: Path) -> int:
         pool_episodes=args.pool_episodes,
         episode_range=args.range,
     )
-    doc = _with_settings(doc, args, episodes, checkpoint, flat=True)
+    if htp:
+        from longhot_mjx.evaluation.htp_multion import evaluate_htp_multion_episodes
+
+        doc = evaluate_htp_multion_episodes(method.name, episodes, config, closeness=closeness, **common)
+        args.closeness = closeness
+    else:
+        doc = evaluate_multion_episodes(method.name, episodes, config, **common)
+    doc = _with_settings(doc, args, episodes, checkpoint, flat=not htp)
     write_json_or_keep(out, doc)
     print(format_multion_table([doc]))
     print(f"\n{doc['episodes']} episodes in {doc['seconds']:.1f} s on {doc['device']}; wrote {out}")

@@ -240,6 +240,30 @@ for _kind, _what in (
             task="multion",
         )
     )
+for _suffix, _oracle, _colour, _what in (
+    ("", False, False, "m-ON HTP-NearestFrontier: F_O closeness and the PPO object-nav policy"),
+    (
+        "-oracle-closeness",
+        True,
+        False,
+        "m-ON HTP-NearestFrontier with F_O's ground-truth labels (privileged)",
+    ),
+    ("-colour-nav", False, True, "m-ON HTP-NearestFrontier with A* to the target located by colour"),
+    ("-oracle-closeness-colour-nav", True, True, "m-ON HTP with both of the above (privileged)"),
+):
+    register_method(
+        Method(
+            f"htp-nearest-frontier{_suffix}-multion",
+            "htp",
+            _what,
+            agent_kind=None if _colour else "objectnav",
+            needs_closeness=not _oracle,
+            default_checkpoint=None if _colour else "objectnav",
+            default_closeness=None if _oracle else "closeness_cpu",
+            build=_htp(_oracle, _colour),
+            task="multion",
+        )
+    )
 register_method(
     Method(
         "objectnav",
