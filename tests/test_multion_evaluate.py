@@ -16,12 +16,17 @@ HTP = "htp-nearest-frontier"
 
 
 @pytest.fixture(scope="module")
-def scripted(tmp_path_factory):
+def scripted_out(tmp_path_factory):
     out = tmp_path_factory.mktemp("scripted")
     argv = ["evaluate", "--method", "scripted-multion", "--split", "test", "--episodes", str(N)]
     argv += ["--seed", "0", "--batch", str(BATCH), "--out", str(out)]
     assert cli.main(argv) == 0
-    return json.loads((out / "metrics.json").read_text())
+    return out / "metrics.json"
+
+
+@pytest.fixture(scope="module")
+def scripted(scripted_out):
+    return json.loads(scripted_out.read_text())
 
 
 def test_scripted_agent_solves_3on_episodes(scripted):
@@ -77,3 +82,19 @@ def test_other_tasks_flags_and_files_are_refused(tmp_path, capsys):
         err = capsys.readouterr().err
         assert expect in err and err.count("\n") == 1, err
     assert not (tmp_path / "o").exists()
+
+
+def test_the_table_is_built_from_metrics_files(scripted_out, tmp_path, capsys):
+    from longhot_mjx.evaluation.multion import main
+
+    assert main([f"Scripted={scripted_out}"]) == 0
+    table = capsys.readouterr().out
+    assert table.splitlines()[0] == "| | Method | N | Success | Progress | SPL | PPL |"
+    assert (
+        f"| 1 | Scripted | {N} | 100.0 [" in table
+        and "1. `longhot evaluate --method scripted-multion" in table
+    )
+    other = tmp_path / "metrics.json"
+    other.write_text(json.dumps({"method": "nomap", "episodes": 1}))
+    assert main([f"NoMap={other}"]) == 2
+    assert "not the metrics.json of a MultiON method" in capsys.readouterr().err

@@ -211,6 +211,50 @@ def multion_markdown_table(docs: Sequence[dict[str, Any]], labels: Sequence[str]
     return "\n".join(rows + notes) + "\n"
 
 
+def read_multion_metrics(path: str) -> dict[str, Any]:
+    """A metrics.json of a MultiON method (checked for what a table row needs)."""
+    import json
+    from pathlib import Path
+
+    from longhot_mjx.errors import LongHotError
+
+    try:
+        doc = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as err:
+        raise LongHotError(f"{path}: not a readable metrics.json ({err})") from None
+    if not isinstance(doc, dict) or doc.get("task") != "multion":
+        raise LongHotError(f'{path}: not the metrics.json of a MultiON method (no "task": "multion")')
+    missing = [k for k in ("method", "episodes", "seconds", *METRIC_NAMES) if k not in doc]
+    if missing:
+        raise LongHotError(f"{path}: lacks {missing}")
+    return doc
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m longhot_mjx.evaluation.multion LABEL=METRICS_JSON ...``: print the markdown table."""
+    import argparse
+    import sys
+
+    from longhot_mjx.errors import LongHotError
+
+    ap = argparse.ArgumentParser(prog="python -m longhot_mjx.evaluation.multion", description=main.__doc__)
+    ap.add_argument("entries", nargs="+", metavar="LABEL=METRICS_JSON")
+    args = ap.parse_args(argv)
+    labels, docs = [], []
+    try:
+        for e in args.entries:
+            label, sep, path = e.partition("=")
+            if not sep or not label or not path:
+                raise LongHotError(f"{e!r} is not LABEL=METRICS_JSON")
+            labels.append(label)
+            docs.append(read_multion_metrics(path))
+    except LongHotError as err:
+        print(f"multion table: error: {err}", file=sys.stderr)
+        return 2
+    print(multion_markdown_table(docs, labels), end="")
+    return 0
+
+
 __all__ = [
     "AGGREGATED",
     "aggregate_multion",
@@ -220,5 +264,10 @@ __all__ = [
     "multion_markdown_table",
     "multion_policy",
     "multion_scripted_policy",
+    "read_multion_metrics",
     "rollout_multion_batch",
 ]
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# The MultiON 3-ON table (docs/task.md §9): every method on the first episodes of the test split (seed 0),
+# the flat methods on 1,000 and HTP on 500, then the markdown table of their metrics.json files.
+#
+#   scripts/multion_3on.sh RUNS OUT
+#
+# RUNS holds the flat agents' run folders, trained with
+#   scripts/train_all.sh RUNS 3600 "nomap_multion oraclemap_occ_multion oraclemap_occ_obj_multion"
+# (one GPU; the newest checkpoint of each run is evaluated). HTP uses the shipped checkpoints/closeness_cpu
+# (F_O) and checkpoints/objectnav (object-nav policy). Results go to OUT/<method>/metrics.json and the table
+# to OUT/table.md; a metrics.json already there is replaced. Set FLAT_EPISODES / HTP_EPISODES to change the
+# episode counts, HTP_BATCH the worlds HTP steps together.
+set -euo pipefail
+RUNS="${1:?usage: scripts/multion_3on.sh RUNS OUT}"
+OUT="${2:?usage: scripts/multion_3on.sh RUNS OUT}"
+FLAT="${FLAT_EPISODES:-1000}"
+HTPN="${HTP_EPISODES:-500}"
+HTPB="${HTP_BATCH:-16}"
+E=(--split test --seed 0)
+run() { python3 -m longhot_mjx.cli evaluate "$@"; }
+run --method scripted-multion "${E[@]}" --episodes "$FLAT" --out "$OUT/scripted"
+for k in nomap oraclemap_occ oraclemap_occ_obj; do
+  run --method "${k//_/-}-multion" --checkpoint "$RUNS/${k}_multion" "${E[@]}" --episodes "$FLAT" --out "$OUT/$k"
+done
+run --method htp-nearest-frontier-multion "${E[@]}" --episodes "$HTPN" --batch "$HTPB" --out "$OUT/htp_nf"
+run --method htp-nearest-frontier-oracle-closeness-colour-nav-multion "${E[@]}" --episodes "$HTPN" \
+  --batch "$HTPB" --out "$OUT/htp_nf_oracle_colour"
+python3 -m longhot_mjx.evaluation.multion \
+  "Scripted (privileged)=$OUT/scripted/metrics.json" \
+  "NoMap=$OUT/nomap/metrics.json" \
+  "OracleMap (Occ)=$OUT/oraclemap_occ/metrics.json" \
+  "OracleMap (Occ+Obj)=$OUT/oraclemap_occ_obj/metrics.json" \
+  "HTP-NearestFrontier=$OUT/htp_nf/metrics.json" \
+  "HTP-NearestFrontier, oracle closeness, colour object-nav (privileged)=$OUT/htp_nf_oracle_colour/metrics.json" \
+  > "$OUT/table.md"
+cat "$OUT/table.md"
