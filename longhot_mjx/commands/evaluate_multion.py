@@ -53,7 +53,7 @@ def refuse_multion_file(args: argparse.Namespace) -> None:
 
 def run_multion(args: argparse.Namespace, out: Path) -> int:
     """Evaluate MultiON method `args.method`; write `out` (metrics.json) and print the table."""
-    from longhot_mjx.commands.evaluate import _with_settings
+    from longhot_mjx.commands.settings import with_settings
     from longhot_mjx.env.multion import load_multion_config
     from longhot_mjx.evaluation.multion import evaluate_multion_episodes, format_multion_table
     from longhot_mjx.evaluation.registry import get_method, resolve_checkpoints
@@ -88,7 +88,7 @@ def run_multion(args: argparse.Namespace, out: Path) -> int:
         args.closeness = closeness
     else:
         doc = evaluate_multion_episodes(method.name, episodes, config, **common)
-    doc = _with_settings(doc, args, episodes, checkpoint, flat=not htp)
+    doc = with_settings(doc, args, episodes, checkpoint, flat=not htp)
     write_json_or_keep(out, doc)
     print(format_multion_table([doc]))
     print(f"\n{doc['episodes']} episodes in {doc['seconds']:.1f} s on {doc['device']}; wrote {out}")

@@ -53,8 +53,8 @@ from longhot_mjx.env.rules import HELD, IN_SCENE, WorldState, initial_world, ste
 from longhot_mjx.env.transport import next_state, step_outputs
 from longhot_mjx.errors import EpisodeError, LongHotError
 from longhot_mjx.render import raycast
-from longhot_mjx.render.camera import CameraConfig
 from longhot_mjx.scenes import objects
+from longhot_mjx.scenes.camera import CameraConfig
 from longhot_mjx.scenes.objects import K_MAX
 
 #: The m-ON action set: the motion ids of `env.config`, then FOUND.

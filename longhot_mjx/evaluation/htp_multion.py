@@ -31,10 +31,11 @@ from longhot_mjx.agents.htp.multion import MULTION_THRESHOLD, MultiONHTPAgent, m
 from longhot_mjx.env.multion import RECORD_NAMES, MultiONConfig
 from longhot_mjx.env.multion_pool import MultiONPool, build_multion_pool
 from longhot_mjx.errors import ConfigError
-from longhot_mjx.evaluation.evaluate import POOL_EPISODES, check_range, pool_chunks, with_range
+from longhot_mjx.evaluation.evaluate import with_range
 from longhot_mjx.evaluation.htp import htp_config_for, make_setup
 from longhot_mjx.evaluation.htp_multion_step import MultiONStepSpec, init_multion_batch, step_multion_batch
 from longhot_mjx.evaluation.multion import aggregate_multion
+from longhot_mjx.evaluation.rollout import POOL_EPISODES, check_range, pool_chunks
 
 SUFFIX = "-multion"
 

@@ -43,7 +43,7 @@ from longhot_mjx.env.multion import (
 from longhot_mjx.env.multion_pool import MultiONPool
 from longhot_mjx.evaluation.htp_step import HTPBatch, _nav_actions, _where_worlds, colour_detections
 from longhot_mjx.render import raycast
-from longhot_mjx.render.camera import CameraConfig
+from longhot_mjx.scenes.camera import CameraConfig
 from longhot_mjx.training.closeness_frames import SamplingConfig, seen_pixels
 
 

@@ -40,7 +40,6 @@ from longhot_mjx.env.config import ACTION_NAMES, EnvConfig
 from longhot_mjx.env.pool import EpisodePool, build_pool
 from longhot_mjx.env.rules import DELIVERED, HELD, IN_SCENE
 from longhot_mjx.errors import ConfigError, LongHotError
-from longhot_mjx.evaluation.evaluate import POOL_EPISODES, RECORD_KEYS
 from longhot_mjx.evaluation.htp import (
     HTPSetup,
     evaluate_htp_episodes,
@@ -50,6 +49,7 @@ from longhot_mjx.evaluation.htp import (
     make_setup,
 )
 from longhot_mjx.evaluation.htp_step import init_batch, step_batch
+from longhot_mjx.evaluation.rollout import POOL_EPISODES, RECORD_KEYS
 from longhot_mjx.evaluation.video import VIDEO_FPS, VIDEO_SIZE, check_video_request
 from longhot_mjx.scenes import objects
 from longhot_mjx.scenes.floorplan import FloorPlan
@@ -282,7 +282,8 @@ def run_htp_episode(
         )
     key = jax.random.PRNGKey(seed)
     zero, no = jnp.zeros(1, jnp.int32), jnp.zeros(1, bool)
-    batch, pending = init_batch(spec, pool, params, jnp.array([index], jnp.int32), jnp.array([e], jnp.int32))
+    env = spec.make_env(pool)
+    batch, pending = init_batch(spec, env, params, jnp.array([index], jnp.int32), jnp.array([e], jnp.int32))
     actions: list[int] = []
     decisions: list[int] = []
     modes: list[str] = []
@@ -312,7 +313,7 @@ def run_htp_episode(
             prev = out
             batch, pending = step_batch(
                 spec,
-                pool,
+                env,
                 params,
                 batch,
                 jnp.array([d.action], jnp.int32),

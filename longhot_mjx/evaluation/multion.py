@@ -3,7 +3,7 @@
 The flat methods (the scripted agent and the trained PPO kinds of `agents.kinds`' MultiON task) run as
 the transport evaluation does: fixed-size batches of worlds, each batch one compiled `lax.while_loop` until
 every world is done, the last batch padded with repeats that are dropped, pools of at most
-`pool_episodes` episodes, and per-batch keys of one schedule (`evaluation.evaluate.batch_schedule`), so the
+`pool_episodes` episodes, and per-batch keys of one schedule (`evaluation.rollout.batch_schedule`), so the
 same episodes, method, checkpoint and seed give the same records, and a part run with a range gives the
 whole run's records for its episodes.
 
@@ -20,7 +20,6 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-from brax.envs.base import State
 
 from longhot_mjx import provenance
 from longhot_mjx.env.metrics import BINARY_METRICS, mean_ci95
@@ -28,43 +27,18 @@ from longhot_mjx.env.multion import METRIC_NAMES, RECORD_NAMES, MultiONConfig, M
 from longhot_mjx.env.multion_pool import MultiONPool, build_multion_pool
 from longhot_mjx.env.wrappers import VmapWrapper
 from longhot_mjx.errors import ConfigError
-from longhot_mjx.evaluation.evaluate import (
-    POOL_EPISODES,
-    batch_schedule,
-    check_range,
-    pool_chunks,
-    with_range,
-)
+from longhot_mjx.evaluation.evaluate import with_range
 from longhot_mjx.evaluation.methods import Policy, checkpoint_env_settings
+from longhot_mjx.evaluation.registry import get_method
+from longhot_mjx.evaluation.rollout import POOL_EPISODES, batch_schedule, check_range, pool_chunks
 
 #: Aggregated in metrics.json (the table's four and the others of the records).
 AGGREGATED = (*METRIC_NAMES, "found", "false_found", "g_pl", "steps")
 HEADERS = {"success": "Success", "progress": "Progress", "spl": "SPL", "ppl": "PPL"}
 
 
-def multion_scripted_policy(
-    pool: MultiONPool, config: MultiONConfig, checkpoint: str | None = None
-) -> Policy:
-    """The privileged scripted m-ON agent (`agents.multion_scripted`); needs no rendering."""
-    from longhot_mjx.agents.multion_scripted import multion_scripted_action
-
-    if checkpoint is not None:
-        raise ConfigError("the scripted method takes no checkpoint")
-
-    def act(state: State, carry: Any, key: jax.Array) -> tuple[jnp.ndarray, Any]:
-        keys = jax.random.split(key, state.reward.shape[0])
-        actions = jax.vmap(lambda s, k: multion_scripted_action(pool, s, config, k))(
-            state.pipeline_state, keys
-        )
-        return actions, carry
-
-    return Policy(name="scripted-multion", init=lambda batch: (), act=act, env_overrides={"render": False})
-
-
 def multion_policy(method: str, pool: MultiONPool, config: MultiONConfig, checkpoint: str | None) -> Policy:
     """The batched policy of MultiON method `method` (a registered method of task ``multion``)."""
-    from longhot_mjx.evaluation.registry import get_method
-
     m = get_method(method)
     if m.task != "multion" or m.family != "flat":
         raise ConfigError(f"method {method!r} is not a batched MultiON method")
@@ -76,6 +50,7 @@ def rollout_multion_batch(
 ) -> dict[str, jnp.ndarray]:
     """Run the worlds of pool episodes `episodes` (B,) to the end; the final records, each (B,)."""
     state = env.reset_to(episodes, key)
+    pool = env.unwrapped.pool  # the env's (a jit argument of the caller), never a captured constant
 
     def cond(carry):
         return ~jnp.all(carry[0].pipeline_state.done)
@@ -83,7 +58,7 @@ def rollout_multion_batch(
     def body(carry):
         state, pcarry, key = carry
         key, sub = jax.random.split(key)
-        action, pcarry = policy.act(state, pcarry, sub)
+        action, pcarry = policy.act(pool, state, pcarry, sub)
         return env.step(state, action), pcarry, key
 
     state, _, _ = jax.lax.while_loop(cond, body, (state, policy.init(episodes.shape[0]), key))
@@ -102,11 +77,12 @@ def evaluate_multion_pool(
     """Per-episode records of `method` on every episode of `pool` (`batches`: as `evaluate_pool`'s)."""
     policy = multion_policy(method, pool, config, checkpoint)
     env = VmapWrapper(MultiONEnv(pool, dataclasses.replace(config, **policy.env_overrides)))
-    run = jax.jit(lambda eps, key: rollout_multion_batch(env, policy, eps, key))
+    # The env (its pool) is a jit argument, not a constant folded into the program.
+    run = jax.jit(lambda env, eps, key: rollout_multion_batch(env, policy, eps, key))
     records: list[dict[str, Any]] = []
     schedule = batch_schedule(pool.size, batch_size, seed) if batches is None else batches
     for idx, real, sub in schedule:
-        out = jax.device_get(run(jnp.asarray(idx, jnp.int32), sub))
+        out = jax.device_get(run(env, jnp.asarray(idx, jnp.int32), sub))
         for j, ep in enumerate(idx[:real]):
             rec: dict[str, Any] = {"episode_id": pool.episode_ids[ep], "scene_id": pool.scene_ids[ep]}
             rec.update({k: float(out[k][j]) for k in RECORD_NAMES})
@@ -263,7 +239,6 @@ __all__ = [
     "format_multion_table",
     "multion_markdown_table",
     "multion_policy",
-    "multion_scripted_policy",
     "read_multion_metrics",
     "rollout_multion_batch",
 ]

@@ -119,7 +119,10 @@ def check_flags(method: Method, given: dict[str, bool]) -> None:
 
 
 def shipped_checkpoint(folder: str) -> Path:
-    """The repository's shipped checkpoint ``checkpoints/<folder>`` (beside the package in a checkout)."""
+    """The repository's shipped checkpoint ``checkpoints/<folder>`` (beside the package in a checkout),
+    relative to the working directory when it lies below it (as metrics.json then records it)."""
+    import os
+
     import longhot_mjx
 
     path = Path(longhot_mjx.__file__).resolve().parent.parent / "checkpoints" / folder
@@ -128,7 +131,8 @@ def shipped_checkpoint(folder: str) -> Path:
             f"the shipped checkpoint checkpoints/{folder} is not here (it comes with a checkout of the "
             "repository); pass the folder explicitly"
         )
-    return path
+    cwd = Path.cwd().resolve()
+    return Path(os.path.relpath(path, cwd)) if path.is_relative_to(cwd) else path
 
 
 def resolve_checkpoints(method: Method, checkpoint: str | None, closeness: str | None) -> tuple:
@@ -142,6 +146,29 @@ def resolve_checkpoints(method: Method, checkpoint: str | None, closeness: str |
             raise ConfigError(f"method {method.name!r} needs an F_O checkpoint (--closeness PATH)")
         closeness = str(shipped_checkpoint(method.default_closeness))
     return checkpoint, closeness
+
+
+def make_policy(name: str, pool: Any, config: Any, checkpoint: str | None = None) -> Any:
+    """The `evaluation.methods.Policy` of the registered flat method `name` for episodes `pool` (an
+    `env.pool.EpisodePool`) and env config `config`, loading `checkpoint` if it is a learned one."""
+    method = get_method(name)
+    if method.family != "flat":
+        raise ConfigError(f"method {name!r} is not a batched policy (family {method.family!r})")
+    return method.build()(pool, config, checkpoint)
+
+
+def htp_method(name: str) -> Any:
+    """The `evaluation.htp_methods.HTPMethod` of the registered HTP variant `name` (`ConfigError` for
+    anything else)."""
+    method = get_method(name)
+    if method.family != "htp":
+        raise ConfigError(f"method {name!r} is not an HTP variant")
+    return method.build()
+
+
+def htp_method_names() -> list[str]:
+    """The registered HTP variants' names, sorted."""
+    return sorted(name for name, m in METHODS.items() if m.family == "htp")
 
 
 def _flat(kind: str) -> Callable[[], Any]:
@@ -160,16 +187,16 @@ def _scripted() -> Any:
 
 
 def _multion_scripted() -> Any:
-    from longhot_mjx.evaluation.multion import multion_scripted_policy
+    from longhot_mjx.evaluation.multion_scripted import multion_scripted_policy
 
     return multion_scripted_policy
 
 
-def _htp(oracle_closeness: bool, colour_nav: bool) -> Callable[[], Any]:
+def _htp(name: str, oracle_closeness: bool, colour_nav: bool) -> Callable[[], Any]:
     def build() -> Any:
         from longhot_mjx.evaluation.htp_methods import HTPMethod
 
-        return HTPMethod(oracle_closeness=oracle_closeness, colour_nav=colour_nav)
+        return HTPMethod(name, oracle_closeness=oracle_closeness, colour_nav=colour_nav)
 
     return build
 
@@ -212,7 +239,7 @@ for _suffix, _oracle, _colour, _what in (
             needs_closeness=not _oracle,
             default_checkpoint=None if _colour else "objectnav",
             default_closeness=None if _oracle else "closeness_cpu",
-            build=_htp(_oracle, _colour),
+            build=_htp(f"htp-nearest-frontier{_suffix}", _oracle, _colour),
         )
     )
 # MultiON m-ON (docs/task.md §9): the same families on the MultiON task (`evaluation.multion`).
@@ -260,7 +287,7 @@ for _suffix, _oracle, _colour, _what in (
             needs_closeness=not _oracle,
             default_checkpoint=None if _colour else "objectnav",
             default_closeness=None if _oracle else "closeness_cpu",
-            build=_htp(_oracle, _colour),
+            build=_htp(f"htp-nearest-frontier{_suffix}-multion", _oracle, _colour),
             task="multion",
         )
     )
@@ -281,6 +308,9 @@ __all__ = [
     "TASKS",
     "check_flags",
     "get_method",
+    "htp_method",
+    "htp_method_names",
+    "make_policy",
     "register_method",
     "resolve_checkpoints",
     "shipped_checkpoint",

@@ -1,4 +1,8 @@
-"""The in-jit renderer of the transport environment: pool episode and world state -> RGB-D (jittable)."""
+"""The in-jit renderer of the transport environment: pool episode and world state -> RGB-D (jittable).
+
+The adapter from the env's state to the ray caster's scene lives here, beside the state it reads, so that
+`render/` knows nothing of the env (the layers point down: env -> render -> scenes).
+"""
 
 from __future__ import annotations
 
@@ -11,8 +15,8 @@ from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.pool import EpisodePool
 from longhot_mjx.env.rules import IN_SCENE, WorldState
 from longhot_mjx.render import raycast
-from longhot_mjx.render.camera import CameraConfig
 from longhot_mjx.scenes import objects
+from longhot_mjx.scenes.camera import CameraConfig
 
 
 def render_scene(pool: EpisodePool, world: WorldState) -> raycast.RenderScene:

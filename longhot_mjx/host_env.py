@@ -1,5 +1,8 @@
 """Long-HOT as a single-world `gymnasium.Env` on the host (host-only; the rules run in jitted JAX).
 
+It sits above `env` and `viz` (its `render()` draws the top-down map with `viz.topdown`) and below
+`evaluation`, which records videos through it.
+
 The task is not written a second time here: every `reset` and `step` calls the jitted
 `TransportEnv.reset_to` / `TransportEnv.step` of `env.transport` (rules, rewards, metrics and the
 non-visual observations), with the episode pool passed as an argument so it is never baked into the
@@ -9,7 +12,7 @@ compiled program. Only the pictures are made here:
   (`render.host.HostRenderer`) on the MJCF template of the pool's slots: the episode's floor plan is
   written into the slots once per scene (`mjcf.apply_layout`), the objects and the agent every step
   (`object_slots`, `mjcf.set_objects`, `mjcf.set_agent_pose`).
-- ``renderer="jax"``: the step renders in-jit with the ray caster (`render.pooled`), as training does.
+- ``renderer="jax"``: the step renders in-jit with the ray caster (`env.render`), as training does.
 
 Observations are NumPy copies of `TransportEnv`'s dict (see its module docstring for shapes and dtypes;
 ``rgb``/``depth`` only if ``config.render``, ``map`` only if ``config.oracle_map`` is not ``"none"``).
@@ -48,8 +51,8 @@ from longhot_mjx.env.pool import EpisodePool, build_pool  # noqa: E402
 from longhot_mjx.env.rules import DELIVERED, IN_SCENE, WorldState  # noqa: E402
 from longhot_mjx.env.transport import TransportEnv  # noqa: E402
 from longhot_mjx.errors import LongHotError  # noqa: E402
-from longhot_mjx.render.camera import CameraConfig  # noqa: E402
 from longhot_mjx.scenes import mjcf  # noqa: E402
+from longhot_mjx.scenes.camera import CameraConfig  # noqa: E402
 from longhot_mjx.scenes.floorplan import AGENT_RADIUS, FloorPlan  # noqa: E402
 from longhot_mjx.scenes.objects import K_MAX  # noqa: E402
 from longhot_mjx.scenes.occupancy import OccupancyGrid  # noqa: E402
@@ -76,7 +79,7 @@ def object_slots(
 
     The template's target slot ``i`` has palette colour ``i``, so target ``k`` goes to slot
     ``target_color[k]``; the container and the goal to their own slots. Held and delivered targets and a
-    held container are hidden, as the in-jit renderer does (`render.pooled.render_scene`).
+    held container are hidden, as the in-jit renderer does (`env.render.render_scene`).
 
     Args:
       target_pos: float (K, 2); target_status: int (K,) `rules.IN_SCENE` / `HELD` / `DELIVERED`;
@@ -99,27 +102,16 @@ def object_slots(
     return pos, vis
 
 
-@functools.lru_cache(maxsize=16)
-def _programs(config: EnvConfig) -> tuple[Callable[..., State], Callable[..., State]]:
-    """Jitted ``reset(pool, episode, key)`` and ``step(pool, state, action)`` of `TransportEnv`.
-
-    Shared by every host env with the same config, so a second env (or `gymnasium.make`) compiles
-    nothing new for a pool of the same shapes.
-    """
-
-    def reset(pool: EpisodePool, episode: jax.Array, key: jax.Array) -> State:
-        return TransportEnv(pool, config).reset_to(episode, key)
-
-    def step(pool: EpisodePool, state: State, action: jax.Array) -> State:
-        return TransportEnv(pool, config).step(state, action)
-
-    return jax.jit(reset), jax.jit(step)
+# Jitted reset and step of any `TransportEnv`, which they take as an argument (its pool is data, its config
+# static): every host env with the same config shares their compiled programs for pools of one shape.
+_reset_program = jax.jit(lambda env, episode, key: env.reset_to(episode, key))
+_step_program = jax.jit(lambda env, state, action: env.step(state, action))
 
 
 @functools.lru_cache(maxsize=4)
 def _jax_view(config: EnvConfig) -> Callable[[EpisodePool, WorldState], tuple[jax.Array, jax.Array]]:
     """Jitted in-jit renderer (pool, world) -> (rgb, depth), for `render()` when obs carry no pictures."""
-    from longhot_mjx.render.pooled import make_pool_renderer
+    from longhot_mjx.env.render import make_pool_renderer
 
     return jax.jit(make_pool_renderer(config))
 
@@ -178,7 +170,7 @@ class HostTransportEnv(gym.Env):
         # The device copy passed to the jitted programs: without the per-episode strings, whose tuples
         # would be hashed as part of the static tree on every call.
         self._device_pool = pool.replace(episode_ids=(), scene_ids=())
-        self._reset_fn, self._step_fn = _programs(self.step_config)
+        self._device_env = self.core.with_pool(self._device_pool)
         self.action_space = spaces.Discrete(NUM_ACTIONS)
         self.observation_space = self._observation_space()
         self._host: Any = None  # HostRenderer, made on first use
@@ -235,7 +227,7 @@ class HostTransportEnv(gym.Env):
         else:
             ep = self._episode_index(options["episode"])
         key = jax.random.PRNGKey(int(self.np_random.integers(2**31)))
-        self._state = self._reset_fn(self._device_pool, jnp.int32(ep), key)
+        self._state = _reset_program(self._device_env, jnp.int32(ep), key)
         host = jax.device_get(self._state)
         self._world = host.pipeline_state
         self._path = [self._xy()]
@@ -250,7 +242,7 @@ class HostTransportEnv(gym.Env):
             raise LongHotError("call reset() before step()")
         if self._ended:
             raise LongHotError("the episode has ended (terminated or truncated): call reset() first")
-        self._state = self._step_fn(self._device_pool, self._state, jnp.int32(a))
+        self._state = _step_program(self._device_env, self._state, jnp.int32(a))
         host = jax.device_get(self._state)
         world = host.pipeline_state
         self._world = world
