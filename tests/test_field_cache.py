@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from longhot_mjx.scenes.field_cache import GeodesicCache, windowed_field
 from longhot_mjx.scenes.marching import marching_field
@@ -34,3 +35,19 @@ def test_windowed_field_agrees_with_the_whole_grid():
         assert np.all(np.isfinite(win[inside]))
         np.testing.assert_allclose(win[inside], full[inside], atol=0.01)
         assert np.all(np.isinf(win[full > 6.1]))
+
+
+def test_navigable_kind_is_the_occupancy_grids_own_field():
+    """MultiON's episodes are sampled on `OccupancyGrid.geodesic_field`; its cache serves that field."""
+    grid = load_grid("standard", 2003)
+    cache = GeodesicCache(grid, kind="navigable")
+    c = grid.navigable_cells()[len(grid.navigable_cells()) // 3]
+    full = grid.geodesic_field(grid.to_world(c))
+    win = cache.field(grid.to_world(c), 6.0)
+    inside = full <= 5.9
+    np.testing.assert_allclose(win[inside], full[inside], atol=0.01)
+    assert np.all(np.isinf(win[full > 6.1]))
+    # The pool's marching field is another one (shorter round corners).
+    assert not np.allclose(windowed_field(grid, c, 6.0)[inside], full[inside], atol=0.01)
+    with pytest.raises(ValueError, match="field kind 'exact' is not one of marching, navigable"):
+        GeodesicCache(grid, kind="exact")

@@ -40,7 +40,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from longhot_mjx.agents.networks import ConvEncoder
+from longhot_mjx.agents.layers import ConvEncoder
 from longhot_mjx.checkpoint import open_checkpoint, read_checkpoint_json, restore_arrays, write_checkpoint
 from longhot_mjx.config import config_from_dict
 from longhot_mjx.env.objectnav import CONTAINER_SLOT, GOAL_SLOT, NUM_TARGET_SLOTS
