@@ -24,7 +24,8 @@ import numpy as np
 from longhot_mjx import provenance
 from longhot_mjx.env.config import load_env_config
 from longhot_mjx.env.pool import build_pool
-from longhot_mjx.evaluation.htp import RunStats, evaluate_htp_pool, make_setup
+from longhot_mjx.evaluation.htp import RunStats, evaluate_htp_pool
+from longhot_mjx.evaluation.htp_setup import make_setup
 from longhot_mjx.evaluation.htp_step import CONTROL_ROWS, init_batch, step_controls
 from longhot_mjx.evaluation.registry import htp_method_names
 from longhot_mjx.files import append_json_line

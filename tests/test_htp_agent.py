@@ -351,9 +351,10 @@ def test_records_do_not_depend_on_batch_groups_or_processes(tiny):
 def test_agent_process_errors_and_deaths_are_raised():
     """An agent that fails in its process raises in the parent with the worker's traceback; a process that
     dies while the parent waits for it raises instead of hanging."""
-    from longhot_mjx.evaluation.htp import _Workers, htp_config_for
+    from longhot_mjx.evaluation.htp_hosts import AgentWorkers
+    from longhot_mjx.evaluation.htp_setup import htp_config_for
 
-    workers = _Workers([[0]], htp_config_for(EnvConfig(num_objects=2)), colour_nav=True)
+    workers = AgentWorkers([[0]], htp_config_for(EnvConfig(num_objects=2)), colour_nav=True)
     try:
         workers.procs[0].reset(0, COLOURS)
         bad = {
@@ -376,28 +377,30 @@ def test_agent_process_errors_and_deaths_are_raised():
 
 
 def test_agent_processes_start_with_single_threaded_pools(monkeypatch):
-    """`_Workers` starts its agent processes seeing one OpenMP/BLAS thread; the parent's settings return."""
+    """`AgentWorkers` starts its agent processes seeing one OpenMP/BLAS thread; the parent's settings
+    return."""
     import os
 
-    from longhot_mjx.evaluation import htp
+    from longhot_mjx.evaluation import htp_hosts
+    from longhot_mjx.evaluation.htp_setup import htp_config_for
 
     seen = []
 
     class Recorder:  # stands in for an agent process: notes the environment it would inherit
         def __init__(self, ctx, outbox, worker, *args):
-            seen.append({k: os.environ.get(k) for k in htp._CHILD_THREADS})
+            seen.append({k: os.environ.get(k) for k in htp_hosts.CHILD_THREADS})
             outbox.put(("ready", worker, None, 0.0))
             self.alive, self.outstanding = True, 0
 
         def close(self):
             pass
 
-    monkeypatch.setattr(htp, "_ProcessAgents", Recorder)
+    monkeypatch.setattr(htp_hosts, "ProcessAgents", Recorder)
     monkeypatch.setenv("OMP_NUM_THREADS", "7")
     monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
-    workers = htp._Workers([[0], [1]], htp.htp_config_for(EnvConfig(num_objects=2)), colour_nav=True)
+    workers = htp_hosts.AgentWorkers([[0], [1]], htp_config_for(EnvConfig(num_objects=2)), colour_nav=True)
     workers.close()
-    assert seen == [dict.fromkeys(htp._CHILD_THREADS, "1")] * 2
+    assert seen == [dict.fromkeys(htp_hosts.CHILD_THREADS, "1")] * 2
     assert os.environ["OMP_NUM_THREADS"] == "7" and "OPENBLAS_NUM_THREADS" not in os.environ
 
 

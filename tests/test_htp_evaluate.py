@@ -155,12 +155,13 @@ class AlwaysDelegate:
 
 def test_pooling_episodes_in_chunks_changes_no_record(tmp_path, monkeypatch):
     import longhot_mjx.evaluation.htp as htp
+    import longhot_mjx.evaluation.htp_hosts as hosts
     from longhot_mjx.agents.networks import NetworkConfig, random_params
     from longhot_mjx.env.objectnav import ObjectNavConfig
     from longhot_mjx.training.checkpoint import save_checkpoint
     from longhot_mjx.training.ppo import TrainConfig
 
-    monkeypatch.setattr(htp, "make_agent", lambda config, colour_nav: AlwaysDelegate())
+    monkeypatch.setattr(hosts, "make_agent", lambda config, colour_nav: AlwaysDelegate())
     net = NetworkConfig(hidden_size=8, visual_features=8, state_features=8, action_embedding=8)
     train = TrainConfig(agent="objectnav", network=net, num_envs=4, num_steps=8, total_env_steps=320)
     params = random_params("objectnav", net, ObjectNavConfig(), seed=2)

@@ -15,11 +15,13 @@ steers by them, and every agent uses them to keep the task's objects passable on
 (`agent.PassableObjectsMap`). The metrics document gets an ``"htp"`` block: where closeness and
 object-nav came from, the `HTPConfig`, the agent steps and their rate, B, groups and processes.
 
-The loop (`evaluate_htp_pool`, `_run`): the B slots run episodes of the pool in order; a slot whose episode
-ended records it and starts the next episode in its next device call (continuous batching), a slot with no
-episode left stays frozen and is skipped. The slots form `groups` device groups, each with its own batch
-state and at most one call in flight (JAX dispatches it asynchronously): while the device computes one
-group's step, the host runs another group's agents, so device and host work overlap. Optionally
+The method's checkpoints are loaded and checked by `evaluation.htp_setup`; the agents live in the hosts of
+`evaluation.htp_hosts` (this process, or worker processes); this module is the scheduler between them and
+the device. The loop (`evaluate_htp_pool`, `_run`): the B slots run episodes of the pool in order; a slot
+whose episode ended records it and starts the next episode in its next device call (continuous batching), a
+slot with no episode left stays frozen and is skipped. The slots form `groups` device groups, each with its
+own batch state and at most one call in flight (JAX dispatches it asynchronously): while the device computes
+one group's step, the host runs another group's agents, so device and host work overlap. Optionally
 (`processes`), the agents live in worker processes and this process only drives the device; a group's call
 then steps the slots whose agent has decided and leaves the others as they are, so no world waits for the
 agents of other processes (with one call for all, the slowest of 16 processes set the pace of every step).
@@ -29,327 +31,27 @@ episode, the method, its checkpoints and the seed, not on B, groups or processes
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import os
-import queue
 import time
-from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import cv2
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from longhot_mjx.agents.htp.agent import (
-    DELEGATE,
-    ColourObjectNav,
-    HTPAgent,
-    HTPConfig,
-    HTPObservation,
-)
-from longhot_mjx.agents.htp.astar import ControllerConfig
+from longhot_mjx.agents.htp.agent import DELEGATE, HTPConfig
 from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.pool import EpisodePool, build_pool
-from longhot_mjx.errors import CheckpointError, ConfigError
+from longhot_mjx.errors import ConfigError
 from longhot_mjx.evaluation.evaluate import summarize, with_range
-from longhot_mjx.evaluation.htp_methods import HTPMethod
-from longhot_mjx.evaluation.htp_step import CONTROL_ROWS, StepSpec, init_batch, step_controls
-from longhot_mjx.evaluation.registry import htp_method
+from longhot_mjx.evaluation.htp_hosts import OBS_KEYS, AgentWorkers, Decisions, LocalAgents, ProcessAgents
+from longhot_mjx.evaluation.htp_setup import HTPSetup, htp_config_for, make_setup
+from longhot_mjx.evaluation.htp_step import CONTROL_ROWS, init_batch, step_controls
 from longhot_mjx.evaluation.rollout import POOL_EPISODES, RECORD_KEYS, check_range, pool_chunks
 
-
-@dataclasses.dataclass(frozen=True)
-class HTPSetup:
-    """What a method needs on the device (`spec`, `params`) and says about itself (`provenance`)."""
-
-    method: HTPMethod
-    spec: StepSpec
-    params: dict[str, Any]
-    provenance: dict[str, Any]
-
-
-def make_setup(
-    name: str,
-    config: EnvConfig,
-    checkpoint: str | None = None,
-    closeness: str | None = None,
-    greedy_nav: bool = False,
-) -> HTPSetup:
-    """Load the checkpoints of HTP method `name` and check them against the task `config`.
-
-    Raises:
-      ConfigError: an unknown method, or a checkpoint given that the method does not use.
-      CheckpointError: a missing checkpoint, or one trained for other images.
-    """
-    method = htp_method(name)
-    params: dict[str, Any] = {}
-    prov: dict[str, Any] = {}
-    closeness_config = None
-    if method.needs_closeness:
-        if closeness is None:
-            raise CheckpointError(f"method {name!r} needs an F_O checkpoint folder (--closeness PATH)")
-        from longhot_mjx.agents.htp.closeness import load_closeness
-
-        loaded = load_closeness(closeness)
-        _check_images(
-            "F_O checkpoint " + str(closeness), loaded.config.resolution, loaded.config.max_depth, config
-        )
-        closeness_config = loaded.config
-        params["closeness"] = loaded.params
-        prov["closeness"] = {"checkpoint": str(closeness), "step": loaded.step}
-    else:
-        if closeness is not None:
-            raise ConfigError(f"method {name!r} uses the oracle closeness and takes no --closeness")
-        prov["closeness"] = "oracle (ground-truth labels of the current frame)"
-    nav = None
-    if method.needs_checkpoint:
-        if checkpoint is None:
-            raise CheckpointError(
-                f"method {name!r} needs an object-nav checkpoint folder (--checkpoint PATH)"
-            )
-        from longhot_mjx.training.checkpoint import load_policy
-
-        policy = load_policy(checkpoint, "objectnav")
-        trained = policy.info.env_config
-        _check_images(
-            "object-nav checkpoint " + str(checkpoint), trained.resolution, trained.max_depth, config
-        )
-        nav = policy.network
-        params["nav"] = policy.params
-        prov["object_nav"] = {"checkpoint": str(checkpoint), "step": policy.info.step, "greedy": greedy_nav}
-    else:
-        if checkpoint is not None:
-            raise ConfigError(f"method {name!r} uses the colour object-nav and takes no --checkpoint")
-        prov["object_nav"] = "colour detection + A* (no checkpoint)"
-    spec = StepSpec(
-        env=config,
-        closeness=closeness_config,
-        nav=nav,
-        greedy_nav=greedy_nav,
-        detections=True,  # the colour object-nav, and the objects the planner treats as passable
-    )
-    return HTPSetup(method, spec, params, prov)
-
-
-def htp_config_for(config: EnvConfig) -> HTPConfig:
-    """The default `HTPConfig` with the task's hand capacity and motion."""
-    controller = ControllerConfig(
-        forward_step=config.forward_step, turn_degrees=config.turn_degrees, mark_collisions=False
-    )
-    return HTPConfig(
-        hand_capacity=config.hand_capacity, forward_step=config.forward_step, controller=controller
-    )
-
-
-def _check_images(what: str, resolution: int, max_depth: float, config: EnvConfig) -> None:
-    if resolution != config.resolution or abs(max_depth - config.max_depth) > 1e-9:
-        raise CheckpointError(
-            f"{what} was trained on {resolution}x{resolution} images with depth clipped at {max_depth} m; "
-            f"the evaluation renders {config.resolution}x{config.resolution} at {config.max_depth} m "
-            "(set resolution / max_depth to match)"
-        )
-
-
-def host_observation(out: dict[str, np.ndarray], j: int) -> HTPObservation:
-    """The `HTPObservation` of row `j` of a batch step's host outputs (`evaluation.htp_step.HOST_KEYS`)."""
-    det = out.get("detections")
-    return HTPObservation(
-        depth=out["depth"][j],
-        odometry=out["odometry"][j],
-        hand=out["hand"][j],
-        goal_state=out["goal_state"][j],
-        closeness=out["closeness"][j],
-        collided=bool(out["collided"][j]),
-        detections=None if det is None else det[j],
-    )
-
-
-_OBS_KEYS = ("depth", "odometry", "hand", "goal_state", "closeness", "collided", "detections")
-#: Seconds between liveness checks of the agent processes while waiting for their decisions.
-_POLL_SECONDS = 1.0
-
-Decisions = list[tuple[int, int, bool]]  # (action, nav_target, nav_reset) per slot of a job
 _ROW = {name: i for i, name in enumerate(CONTROL_ROWS)}  # row of each per-world input of `step_controls`
-
-
-def make_agent(htp_config: HTPConfig, colour_nav: bool) -> HTPAgent:
-    """One world's `HTPAgent`: colour object-nav, or delegation to the batch step's object-nav policy."""
-    return HTPAgent(htp_config, ColourObjectNav(htp_config.min_detection_pixels) if colour_nav else None)
-
-
-def _step_agents(agents: dict[int, HTPAgent], slots: Sequence[int], obs: dict[str, np.ndarray]) -> Decisions:
-    out = []
-    for j, s in enumerate(slots):
-        d = agents[int(s)].step(host_observation(obs, j))
-        out.append((d.action, d.nav_target, d.nav_reset))
-    return out
-
-
-class _Agents:
-    """The agents of some slots in this process. `submit` queues a job (slots and their observations),
-    `run_one` steps the oldest queued job and returns its slots and decisions."""
-
-    def __init__(self, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool):
-        self.agents = {int(s): make_agent(htp_config, colour_nav) for s in slots}
-        self._jobs: deque[tuple[np.ndarray, dict[str, np.ndarray]]] = deque()
-
-    def reset(self, slot: int, colours: np.ndarray) -> None:
-        self.agents[int(slot)].reset(colours)
-
-    def submit(self, slots: np.ndarray, obs: dict[str, np.ndarray]) -> None:
-        self._jobs.append((slots, obs))
-
-    @property
-    def queued(self) -> int:
-        return len(self._jobs)
-
-    def run_one(self) -> tuple[np.ndarray, Decisions]:
-        slots, obs = self._jobs.popleft()
-        return slots, _step_agents(self.agents, slots, obs)
-
-
-def _agent_process(inbox, outbox, worker: int, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool):
-    """A worker process holding the agents of `slots` (see `_ProcessAgents`): steps each job of `inbox`
-    and puts ``("ok", worker, (slots, decisions), busy seconds)`` on `outbox`."""
-    import traceback
-
-    # One thread each: the agent processes already fill the cores, and OpenCV's pool of one thread per
-    # core in every one of them would contend for the cores on the map operations.
-    cv2.setNumThreads(1)
-    agents = _Agents(slots, htp_config, colour_nav)
-    outbox.put(("ready", worker, None, 0.0))
-    while True:
-        msg = inbox.get()
-        if msg is None:
-            return
-        resets, step_slots, obs = msg
-        t0 = time.perf_counter()
-        try:
-            for slot, colours in resets:
-                agents.reset(slot, colours)
-            decisions = _step_agents(agents.agents, step_slots, obs)
-            outbox.put(("ok", worker, (step_slots, decisions), time.perf_counter() - t0))
-        except Exception:  # report to the parent, which raises
-            outbox.put(("error", worker, traceback.format_exc(), 0.0))
-
-
-class _ProcessAgents:
-    """The agents of some slots in a worker process (spawned: the parent runs JAX's threads). Jobs go
-    through the worker's own queue (`submit` does not wait for the worker), decisions come back on the
-    queue shared by all workers (`_Workers.get`)."""
-
-    def __init__(
-        self, ctx, outbox, worker: int, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool
-    ):
-        self._inbox = ctx.Queue()
-        self._proc = ctx.Process(
-            target=_agent_process,
-            args=(self._inbox, outbox, worker, list(map(int, slots)), htp_config, colour_nav),
-            daemon=True,
-        )
-        self._proc.start()
-        self._resets: list[tuple[int, np.ndarray]] = []
-        self.outstanding = 0  # jobs submitted and not answered
-
-    @property
-    def alive(self) -> bool:
-        return self._proc.is_alive()
-
-    def reset(self, slot: int, colours: np.ndarray) -> None:
-        self._resets.append((int(slot), np.asarray(colours)))
-
-    def submit(self, slots: np.ndarray, obs: dict[str, np.ndarray]) -> None:
-        self._inbox.put((self._resets, slots, obs))
-        self._resets = []
-        self.outstanding += 1
-
-    def close(self) -> None:
-        try:
-            self._inbox.put(None)
-        except (ValueError, OSError):
-            pass
-        self._proc.join(timeout=5)
-        if self._proc.is_alive():
-            self._proc.terminate()
-        self._inbox.cancel_join_thread()
-
-
-# Thread pools sized to the machine in every agent process would contend for the cores those processes fill.
-_CHILD_THREADS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-@contextlib.contextmanager
-def _single_threaded_children():
-    """Processes started inside see one thread for OpenMP and BLAS (read at their import of numpy)."""
-    saved = {k: os.environ.get(k) for k in _CHILD_THREADS}
-    os.environ.update(dict.fromkeys(_CHILD_THREADS, "1"))
-    try:
-        yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-
-
-class _Workers:
-    """The agent processes and their shared queue of decisions."""
-
-    def __init__(self, slot_sets: Sequence[Sequence[int]], htp_config: HTPConfig, colour_nav: bool):
-        import multiprocessing
-
-        ctx = multiprocessing.get_context("spawn")
-        self._outbox = ctx.Queue()
-        self.procs: list[_ProcessAgents] = []
-        try:
-            with _single_threaded_children():
-                for w, slots in enumerate(slot_sets):
-                    self.procs.append(_ProcessAgents(ctx, self._outbox, w, slots, htp_config, colour_nav))
-            for _ in self.procs:
-                status, _, _, _ = self._get(timeout=None)
-                if status != "ready":
-                    raise RuntimeError("an HTP agent process did not start")
-        except BaseException:
-            self.close()
-            raise
-
-    @property
-    def outstanding(self) -> int:
-        return sum(p.outstanding for p in self.procs)
-
-    def _get(self, timeout: float | None):
-        """The next message of the shared queue; raises if a worker died while we wait."""
-        while True:
-            try:
-                return self._outbox.get(timeout=_POLL_SECONDS if timeout is None else timeout)
-            except queue.Empty:
-                if any(not p.alive for p in self.procs):
-                    raise RuntimeError("an HTP agent process died") from None
-                if timeout is not None:
-                    raise
-
-    def get(self, block: bool) -> tuple[np.ndarray, Decisions, float] | None:
-        """One worker's answered job (slots, decisions, its busy seconds), or None if none is waiting and
-        not `block`."""
-        try:
-            status, w, value, busy = self._get(None if block else 0.0)
-        except queue.Empty:
-            return None
-        if status != "ok":
-            raise RuntimeError(f"an HTP agent process failed:\n{value}")
-        self.procs[w].outstanding -= 1
-        slots, decisions = value
-        return slots, decisions, busy
-
-    def close(self) -> None:
-        for p in self.procs:
-            p.close()
-        self._outbox.cancel_join_thread()
 
 
 @dataclasses.dataclass
@@ -418,7 +120,7 @@ def evaluate_htp_pool(
             pool,
             setup.spec,
             setup.params,
-            _Agents(range(b), htp_config, colour_nav),
+            LocalAgents(range(b), htp_config, colour_nav),
             None,
             b,
             groups,
@@ -427,7 +129,7 @@ def evaluate_htp_pool(
             index_offset,
         )
     p = min(processes, b)
-    workers = _Workers([range(w, b, p) for w in range(p)], htp_config, colour_nav)
+    workers = AgentWorkers([range(w, b, p) for w in range(p)], htp_config, colour_nav)
     try:
         return _run(pool, setup.spec, setup.params, None, workers, b, groups, seed, stats, index_offset)
     finally:
@@ -452,8 +154,8 @@ def _run(
     pool,
     spec,
     params,
-    local: _Agents | None,
-    workers: _Workers | None,
+    local: LocalAgents | None,
+    workers: AgentWorkers | None,
     b: int,
     groups: int,
     seed: int,
@@ -483,7 +185,7 @@ def _run(
     n_hosts = 1 if workers is None else len(workers.procs)
     owner = np.arange(b) % n_hosts
 
-    def host_of(s: int) -> _Agents | _ProcessAgents:
+    def host_of(s: int) -> LocalAgents | ProcessAgents:
         return local if workers is None else workers.procs[owner[s]]
 
     episode = np.arange(b)  # pool episode of each slot, -1 when idle
@@ -528,7 +230,7 @@ def _run(
             jobs.setdefault(int(owner[s]), []).append(int(j))
         for _, js in sorted(jobs.items()):
             r = np.asarray(js, np.int64)
-            host_of(int(g.slots[r[0]])).submit(g.slots[r], {k: out[k][r] for k in _OBS_KEYS if k in out})
+            host_of(int(g.slots[r[0]])).submit(g.slots[r], {k: out[k][r] for k in OBS_KEYS if k in out})
 
     def decided(slots: np.ndarray, decisions: Decisions) -> None:
         for s, (action, target, fresh) in zip(slots, decisions, strict=True):
@@ -661,11 +363,7 @@ def evaluate_htp_episodes(
 
 
 __all__ = [
-    "HTPMethod",
-    "HTPSetup",
     "RunStats",
     "evaluate_htp_episodes",
     "evaluate_htp_pool",
-    "htp_config_for",
-    "make_setup",
 ]

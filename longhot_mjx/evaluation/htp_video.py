@@ -2,9 +2,10 @@
 
 `run_htp_episode` steps one world through the evaluator's own pieces: the jitted batch step of
 `evaluation.htp_step` (`init_batch` / `step_batch`, a batch of one), the agent and observations that
-`evaluation.htp.evaluate_htp_pool` builds, the same method setup (`make_setup`), HTP config
-(`htp_config_for`) and keys (the seed, and the episode's evaluation index). So the episode is the one the
-evaluation runs (records do not depend on the batch), and its record has the same keys and values.
+`evaluation.htp.evaluate_htp_pool` builds (`evaluation.htp_hosts`), the same method setup and HTP config
+(`evaluation.htp_setup`: `make_setup`, `htp_config_for`) and keys (the seed, and the episode's evaluation
+index). So the episode is the one the evaluation runs (records do not depend on the batch), and its record
+has the same keys and values.
 
 Recording (`out_dir` given) writes ``out_dir/htp_episode_XXXX.mp4`` (XXXX: the evaluation index) and
 PNG stills ``htp_episode_XXXX_tTTTT_<event>.png``. A frame (`viz.video.compose_frame`) holds a header
@@ -40,14 +41,9 @@ from longhot_mjx.env.config import ACTION_NAMES, EnvConfig
 from longhot_mjx.env.pool import EpisodePool, build_pool
 from longhot_mjx.env.rules import DELIVERED, HELD, IN_SCENE
 from longhot_mjx.errors import ConfigError, LongHotError
-from longhot_mjx.evaluation.htp import (
-    HTPSetup,
-    evaluate_htp_episodes,
-    host_observation,
-    htp_config_for,
-    make_agent,
-    make_setup,
-)
+from longhot_mjx.evaluation.htp import evaluate_htp_episodes
+from longhot_mjx.evaluation.htp_hosts import host_observation, make_agent
+from longhot_mjx.evaluation.htp_setup import HTPSetup, htp_config_for, make_setup
 from longhot_mjx.evaluation.htp_step import init_batch, step_batch
 from longhot_mjx.evaluation.rollout import POOL_EPISODES, RECORD_KEYS
 from longhot_mjx.evaluation.video import VIDEO_FPS, VIDEO_SIZE, check_video_request
