@@ -22,6 +22,7 @@ from longhot_mjx.evaluation.htp_video import run_htp_episode, still_name, video_
 from longhot_mjx.evaluation.rollout import RECORD_KEYS
 from longhot_mjx.scenes import objects
 from longhot_mjx.viz import htp as vh
+from longhot_mjx.viz.htp_view import HTPView
 from longhot_mjx.viz.video import header_height
 
 ORACLE_COLOUR = "htp-nearest-frontier-oracle-closeness-colour-nav"
@@ -62,7 +63,7 @@ def make_agent() -> HTPAgent:
     return agent
 
 
-def colour_at(img: np.ndarray, view: vh.HTPView, xy, top: int) -> np.ndarray:
+def colour_at(img: np.ndarray, view: HTPView, xy, top: int) -> np.ndarray:
     c, r = view.to_pixel(np.asarray(xy, np.float64))
     return img[top + r, c].astype(int)
 
@@ -76,7 +77,7 @@ def count_colour(patch: np.ndarray, colour, tol: int = 40) -> int:
 
 
 def test_view_pixels_follow_the_topdown_convention_and_the_start_pose():
-    view = vh.HTPView((0.0, 0.0, 10.0, 5.0), 10.0)
+    view = HTPView((0.0, 0.0, 10.0, 5.0), 10.0)
     assert view.shape == (50, 100)
     np.testing.assert_array_equal(view.to_pixel(np.array([[0.05, 0.05], [9.95, 4.95]])), [[0, 49], [99, 0]])
     # Pixel centres map back to their own pixels.
@@ -85,21 +86,21 @@ def test_view_pixels_follow_the_topdown_convention_and_the_start_pose():
     rows, cols = np.mgrid[0:50, 0:100]
     np.testing.assert_array_equal(view.to_pixel(centres), np.stack([cols, rows], axis=-1))
     # With the start pose, odometry (1, 0) is one metre along the start heading (+y): world (2, 4).
-    world = vh.HTPView((0.0, 0.0, 10.0, 5.0), 10.0, start_pose=(2.0, 3.0, math.pi / 2))
+    world = HTPView((0.0, 0.0, 10.0, 5.0), 10.0, start_pose=(2.0, 3.0, math.pi / 2))
     np.testing.assert_array_equal(world.to_pixel(np.array([1.0, 0.0])), world.pixel(np.array([2.0, 4.0])))
     np.testing.assert_array_equal(world.to_pixel(world.pixel_centres()), np.stack([cols, rows], axis=-1))
     assert world.heading(0.0) == pytest.approx(math.pi / 2)
     with pytest.raises(ValueError, match="start_pose"):
         view.world_to_pixel(np.zeros(2))
     with pytest.raises(ValueError, match="extent"):
-        vh.HTPView((0.0, 0.0, -1.0, 5.0))
+        HTPView((0.0, 0.0, -1.0, 5.0))
     with pytest.raises(ValueError, match="pixels_per_metre"):
-        vh.HTPView((0.0, 0.0, 1.0, 1.0), 0.0)
+        HTPView((0.0, 0.0, 1.0, 1.0), 0.0)
 
 
 def test_hand_made_state_draws_map_graph_frontiers_subgoal_and_scores_where_they_are():
     agent = make_agent()
-    view = vh.HTPView(EXTENT, PPM)
+    view = HTPView(EXTENT, PPM)
     img = vh.draw_htp_state(agent, POSE, view)
     top = header_height(1)
     assert view.shape == (140, 160)
@@ -162,7 +163,7 @@ def test_caption_names_the_high_level_action_and_its_object():
 def test_world_frame_ground_truth_and_located_objects():
     agent = make_agent()
     start = (5.0, 5.0, math.pi / 2)  # odometry x is world +y
-    view = vh.HTPView((0.0, 0.0, 12.0, 12.0), PPM, start_pose=start)
+    view = HTPView((0.0, 0.0, 12.0, 12.0), PPM, start_pose=start)
     container = np.array([1.0, -2.0])  # odometry frame: world (7, 6)
     agent.nav_map.set_object(CONTAINER, container)
     truth = vh.GroundTruth(
@@ -191,7 +192,7 @@ def test_world_frame_ground_truth_and_located_objects():
     held = vh.draw_htp_state(agent, POSE, view, hand=np.array([0, 0, 1]))
     assert not near(colour_at(held, view, container, top), vh.object_rgb(CONTAINER))
     with pytest.raises(ValueError, match="start_pose"):
-        vh.draw_htp_state(agent, POSE, vh.HTPView(EXTENT), ground_truth=truth)
+        vh.draw_htp_state(agent, POSE, HTPView(EXTENT), ground_truth=truth)
     with pytest.raises(ValueError, match="hand"):
         vh.draw_htp_state(agent, POSE, view, hand=np.zeros(5))
     with pytest.raises(ValueError, match="pose"):
@@ -200,14 +201,14 @@ def test_world_frame_ground_truth_and_located_objects():
 
 def test_default_view_covers_what_the_agent_knows():
     agent = make_agent()
-    view = vh.HTPView.around(agent, POSE, margin=1.0, pixels_per_metre=10)
+    view = HTPView.around(agent, POSE, margin=1.0, pixels_per_metre=10)
     x0, y0, x1, y1 = view.extent
     pts = np.concatenate([NODES, FRONTIERS, POSE[None, :2]])
     assert (pts[:, 0] >= x0 + 1).all() and (pts[:, 0] <= x1 - 1).all()
     assert (pts[:, 1] >= y0 + 1).all() and (pts[:, 1] <= y1 - 1).all()
     assert (
         vh.draw_htp_state(agent, POSE, legend=False).shape[0]
-        == header_height(1) + vh.HTPView.around(agent, POSE).shape[0]
+        == header_height(1) + HTPView.around(agent, POSE).shape[0]
     )
 
 

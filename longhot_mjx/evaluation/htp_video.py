@@ -49,7 +49,8 @@ from longhot_mjx.evaluation.rollout import POOL_EPISODES, RECORD_KEYS
 from longhot_mjx.evaluation.video import VIDEO_FPS, VIDEO_SIZE, check_video_request
 from longhot_mjx.scenes import objects
 from longhot_mjx.scenes.floorplan import FloorPlan
-from longhot_mjx.viz.htp import GroundTruth, HTPView, draw_htp_state
+from longhot_mjx.viz.htp import GroundTruth, draw_htp_state
+from longhot_mjx.viz.htp_view import HTPView
 from longhot_mjx.viz.topdown import _u8
 from longhot_mjx.viz.video import HeaderLine, Mp4Writer, compose_frame, depth_picture
 
