@@ -21,9 +21,9 @@ from longhot_mjx.agents.htp.agent import (
     PassableObjectsMap,
     estimate_centre,
 )
-from longhot_mjx.agents.htp.astar import plan_path
 from longhot_mjx.agents.htp.controller import CONTAINER, GOAL
 from longhot_mjx.agents.htp.mapping import FREE, OCCUPIED, MapConfig, MapWindow
+from longhot_mjx.agents.htp.planning import plan_path
 from longhot_mjx.env.config import DROP, FORWARD, PICKUP, TURN_LEFT, TURN_RIGHT, EnvConfig
 from longhot_mjx.env.pool import build_pool
 from longhot_mjx.env.rules import HELD, IN_SCENE

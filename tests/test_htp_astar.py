@@ -12,16 +12,10 @@ import pytest
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
-from longhot_mjx.agents.htp import astar
-from longhot_mjx.agents.htp.astar import (
-    REACHED,
-    UNREACHABLE,
-    ControllerConfig,
-    PlannerConfig,
-    PointNavController,
-    plan_path,
-)
+from longhot_mjx.agents.htp import astar, planning
+from longhot_mjx.agents.htp.astar import REACHED, UNREACHABLE, ControllerConfig, PointNavController
 from longhot_mjx.agents.htp.mapping import FREE, OCCUPIED, UNKNOWN, ExploredMap, MapWindow, world_to_map
+from longhot_mjx.agents.htp.planning import PlannerConfig, plan_path
 from longhot_mjx.env import rules
 from longhot_mjx.env.collision import analytic_collides
 from longhot_mjx.env.config import FORWARD, TURN_LEFT, TURN_RIGHT, EnvConfig
@@ -78,13 +72,13 @@ def test_astar_is_optimal_against_dijkstra(diagonal):
         dist = dijkstra(move_graph(weights, diagonal), indices=int(start[0] * w + start[1]))[
             goal[0] * w + goal[1]
         ]
-        cells = astar.astar(weights, tuple(start), tuple(goal), diagonal)
+        cells = planning.astar(weights, tuple(start), tuple(goal), diagonal)
         if not np.isfinite(dist):
             assert cells is None
             unreachable += 1
             continue
         assert_valid_path(cells, weights, start, goal, diagonal)
-        assert astar.path_cost(weights, cells) == pytest.approx(dist, rel=1e-5)
+        assert planning.path_cost(weights, cells) == pytest.approx(dist, rel=1e-5)
         checked += 1
     assert checked >= 12 and unreachable >= 1  # both outcomes exercised
 
@@ -93,9 +87,9 @@ def test_astar_rejects_blocked_or_outside_ends():
     weights = np.ones((4, 4), np.float32)
     weights[0, 0] = np.inf
     with pytest.raises(ValueError, match="blocked"):
-        astar.astar(weights, (0, 0), (3, 3))
+        planning.astar(weights, (0, 0), (3, 3))
     with pytest.raises(ValueError, match="outside"):
-        astar.astar(weights, (1, 1), (4, 0))
+        planning.astar(weights, (1, 1), (4, 0))
 
 
 def room(h: int = 40, w: int = 60) -> np.ndarray:
@@ -109,7 +103,7 @@ def room(h: int = 40, w: int = 60) -> np.ndarray:
 
 def test_plan_path_cost_is_dijkstra_on_the_cost_map():
     win = MapWindow.from_state(room(), CELL)
-    weights = astar.cost_map(win)
+    weights = planning.cost_map(win)
     plan = plan_path(win, [0.55, 0.55], [5.5, 3.5], PlannerConfig(straightness=0.0))  # ties broken freely
     assert not plan.snapped and not plan.start_snapped
     start, goal = plan.cells[0], plan.cells[-1]
@@ -175,14 +169,14 @@ def test_blocked_goal_and_start_are_snapped():
 
 def test_segment_clear():
     win = MapWindow.from_state(room(), CELL)
-    passable = np.isfinite(astar.cost_map(win))
-    assert astar.segment_clear(passable, win, [1.0, 1.0], [2.5, 3.5])
-    assert not astar.segment_clear(passable, win, [1.0, 1.0], [4.0, 1.0])  # through the wall
-    assert astar.segment_clear(passable, win, [2.5, 2.0], [3.5, 2.0])  # through the door
+    passable = np.isfinite(planning.cost_map(win))
+    assert planning.segment_clear(passable, win, [1.0, 1.0], [2.5, 3.5])
+    assert not planning.segment_clear(passable, win, [1.0, 1.0], [4.0, 1.0])  # through the wall
+    assert planning.segment_clear(passable, win, [2.5, 2.0], [3.5, 2.0])  # through the door
     # Leaving a blocked cell: allowed within free_start metres of the start, never behind a wall.
-    assert not astar.segment_clear(passable, win, [1.0, 0.15], [1.0, 1.0])
-    assert astar.segment_clear(passable, win, [1.0, 0.15], [1.0, 1.0], free_start=0.3)
-    assert not astar.segment_clear(passable, win, [2.9, 1.0], [3.6, 1.0], free_start=0.3)
+    assert not planning.segment_clear(passable, win, [1.0, 0.15], [1.0, 1.0])
+    assert planning.segment_clear(passable, win, [1.0, 0.15], [1.0, 1.0], free_start=0.3)
+    assert not planning.segment_clear(passable, win, [2.9, 1.0], [3.6, 1.0], free_start=0.3)
 
 
 def test_face_heading_turns_the_short_way():
@@ -316,6 +310,6 @@ def test_passable_cells_are_the_finite_cells_of_the_cost_map():
         for _ in range(5):
             state = rng.choice(np.array([FREE, OCCUPIED, UNKNOWN], np.int8), size=(30, 40), p=[0.6, 0.2, 0.2])
             win = MapWindow.from_state(state, CELL)
-            passable = astar.passable_cells(win, config)
-            np.testing.assert_array_equal(passable, np.isfinite(astar.cost_map(win, config)))
+            passable = planning.passable_cells(win, config)
+            np.testing.assert_array_equal(passable, np.isfinite(planning.cost_map(win, config)))
             assert 0 < passable.sum() < passable.size

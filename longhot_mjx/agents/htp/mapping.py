@@ -31,7 +31,7 @@ rest of the episode.
 Objects: the task's cylinders (radius 0.2 m, height 0.8 m) reach into the obstacle band, so the map marks
 them occupied like furniture, although they do not block motion (depth alone cannot tell them apart). A
 planner therefore goes around them, and a goal on an object is snapped to the nearest reachable free cell
-(`astar.plan_path`); once an object is picked up its cells clear as above.
+(`planning.plan_path`); once an object is picked up its cells clear as above.
 
 Navigability (`inflate`, `MapWindow.traversable`): a cell is traversable when it is FREE and its centre is
 farther than ``agent_radius + cell_size / 2`` from every occupied cell centre (an occupied cell only says
