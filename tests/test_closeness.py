@@ -29,13 +29,12 @@ from longhot_mjx.agents.htp.closeness import (
 from longhot_mjx.env.pool import FAR, build_pool
 from longhot_mjx.errors import CheckpointError, ConfigError
 from longhot_mjx.scenes.camera import CameraConfig
+from longhot_mjx.training.closeness_config import ClosenessTrainConfig, load_closeness_train_config
 from longhot_mjx.training.closeness_frames import SamplingConfig, frame_at, navigable_boxes, sample_frames
 from longhot_mjx.training.supervised import (
-    ClosenessTrainConfig,
     closeness_loss,
     constant_baseline_loss,
     evaluate_closeness,
-    load_closeness_train_config,
     make_closeness_train,
 )
 

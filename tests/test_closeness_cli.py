@@ -9,7 +9,8 @@ import jax.numpy as jnp
 
 from longhot_mjx.agents.htp.closeness import NUM_OUTPUTS, OUTPUT_NAMES, load_closeness
 from longhot_mjx.config import config_from_dict
-from longhot_mjx.training.supervised import ClosenessTrainConfig, main
+from longhot_mjx.training.closeness_config import ClosenessTrainConfig
+from longhot_mjx.training.supervised import main
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "train" / "closeness.yaml"
 TINY = [

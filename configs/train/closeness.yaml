@@ -1,6 +1,6 @@
 # HTP's object-closeness predictor F_O (paper §3.1.2, docs/task.md §7),
 # trained by supervised learning on frames
-# rendered inside jit. Loaded with longhot_mjx.training.supervised.load_closeness_train_config(path, overrides)
+# rendered inside jit. Loaded with longhot_mjx.training.closeness_config.load_closeness_train_config(path, overrides)
 # (longhot_mjx.config.load_config); unlisted keys keep ClosenessTrainConfig's defaults. Run:
 #   python -m longhot_mjx.training.supervised --config configs/train/closeness.yaml --out DIR [key=value ...]
 network:
