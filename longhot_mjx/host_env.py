@@ -30,34 +30,31 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import os
 import weakref
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Literal
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import cv2
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import numpy as np
+from brax.envs.base import State
+from gymnasium import spaces
 
-import cv2  # noqa: E402
-import gymnasium as gym  # noqa: E402
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-from brax.envs.base import State  # noqa: E402
-from gymnasium import spaces  # noqa: E402
-
-from longhot_mjx.env.config import ACTION_NAMES, NUM_ACTIONS, EnvConfig  # noqa: E402
-from longhot_mjx.env.observations import MAP_OBJECT_CLASSES, MAP_OBSTACLE  # noqa: E402
-from longhot_mjx.env.pool import EpisodePool, build_pool  # noqa: E402
-from longhot_mjx.env.rules import DELIVERED, IN_SCENE, WorldState  # noqa: E402
-from longhot_mjx.env.transport import TransportEnv  # noqa: E402
-from longhot_mjx.errors import LongHotError  # noqa: E402
-from longhot_mjx.scenes import mjcf  # noqa: E402
-from longhot_mjx.scenes.camera import CameraConfig  # noqa: E402
-from longhot_mjx.scenes.floorplan import AGENT_RADIUS, FloorPlan  # noqa: E402
-from longhot_mjx.scenes.objects import K_MAX  # noqa: E402
-from longhot_mjx.scenes.occupancy import OccupancyGrid  # noqa: E402
-from longhot_mjx.scenes.splits import load_grid, load_plan, parse_scene_id  # noqa: E402
-from longhot_mjx.viz import topdown  # noqa: E402
+from longhot_mjx.env.config import ACTION_NAMES, NUM_ACTIONS, EnvConfig
+from longhot_mjx.env.observations import MAP_OBJECT_CLASSES, MAP_OBSTACLE
+from longhot_mjx.env.pool import EpisodePool, build_pool
+from longhot_mjx.env.rules import DELIVERED, IN_SCENE, WorldState
+from longhot_mjx.env.transport import TransportEnv
+from longhot_mjx.errors import LongHotError
+from longhot_mjx.scenes import mjcf
+from longhot_mjx.scenes.camera import CameraConfig
+from longhot_mjx.scenes.floorplan import AGENT_RADIUS, FloorPlan
+from longhot_mjx.scenes.objects import K_MAX
+from longhot_mjx.scenes.occupancy import OccupancyGrid
+from longhot_mjx.scenes.splits import load_grid, load_plan, parse_scene_id
+from longhot_mjx.viz import topdown
 
 #: Columns of white between the egocentric view and the map in `HostTransportEnv.render`.
 RENDER_GAP = 4

@@ -334,7 +334,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     import argparse
 
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-    os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("JAX_PLATFORMS", "cpu")
     from badinput_cases import CASES
 

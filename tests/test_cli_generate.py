@@ -4,16 +4,14 @@ from __future__ import annotations
 
 import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import cv2
+import numpy as np
+import pytest
 
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from longhot_mjx import cli  # noqa: E402
-from longhot_mjx.scenes.dataset import dataset_path, load_dataset  # noqa: E402
-from longhot_mjx.scenes.episodes import sample_episodes  # noqa: E402
-from longhot_mjx.scenes.objects import GOAL_RGB, TARGET_RGB  # noqa: E402
+from longhot_mjx import cli
+from longhot_mjx.scenes.dataset import dataset_path, load_dataset
+from longhot_mjx.scenes.episodes import sample_episodes
+from longhot_mjx.scenes.objects import GOAL_RGB, TARGET_RGB
 
 
 @pytest.fixture(scope="module")

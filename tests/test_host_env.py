@@ -8,27 +8,24 @@ episode 1 at (1, 4.5) with nothing within the pickup radius. Run with ``-s`` to 
 from __future__ import annotations
 
 import dataclasses
-import os
 import time
 import warnings
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
 
-import gymnasium as gym  # noqa: E402
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from gymnasium.utils.env_checker import check_env  # noqa: E402
-
-from envkit import tiny_episode  # noqa: E402
-from longhot_mjx.env.config import DROP, FORWARD, PICKUP, TURN_LEFT, TURN_RIGHT, EnvConfig  # noqa: E402
-from longhot_mjx.env.pool import build_pool  # noqa: E402
-from longhot_mjx.env.rules import DELIVERED, HELD, IN_SCENE  # noqa: E402
-from longhot_mjx.env.transport import TransportEnv  # noqa: E402
-from longhot_mjx.errors import LongHotError  # noqa: E402
-from longhot_mjx.host_env import RENDER_GAP, HostTransportEnv, object_slots  # noqa: E402
-from longhot_mjx.scenes import mjcf, objects  # noqa: E402
+from envkit import tiny_episode
+from longhot_mjx.env.config import DROP, FORWARD, PICKUP, TURN_LEFT, TURN_RIGHT, EnvConfig
+from longhot_mjx.env.pool import build_pool
+from longhot_mjx.env.rules import DELIVERED, HELD, IN_SCENE
+from longhot_mjx.env.transport import TransportEnv
+from longhot_mjx.errors import LongHotError
+from longhot_mjx.host_env import RENDER_GAP, HostTransportEnv, object_slots
+from longhot_mjx.scenes import mjcf, objects
 
 F, L, R, P, D = FORWARD, TURN_LEFT, TURN_RIGHT, PICKUP, DROP
 COLORS = [5, 2]

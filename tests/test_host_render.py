@@ -3,18 +3,15 @@
 from __future__ import annotations
 
 import math
-import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import mujoco
+import numpy as np
+import pytest
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from longhot_mjx.render.host import HostRenderer, vertical_fovy_deg  # noqa: E402
-from longhot_mjx.scenes import mjcf, objects  # noqa: E402
-from longhot_mjx.scenes.camera import CameraConfig  # noqa: E402
-from longhot_mjx.scenes.splits import load_plan  # noqa: E402
+from longhot_mjx.render.host import HostRenderer, vertical_fovy_deg
+from longhot_mjx.scenes import mjcf, objects
+from longhot_mjx.scenes.camera import CameraConfig
+from longhot_mjx.scenes.splits import load_plan
 
 TINY = mjcf.slots_for("tiny")
 WEST_WALL_FACE = 0.05  # inner face of the tiny flat's west wall (x, metres)

@@ -267,12 +267,6 @@ def test_estimate_centre_pushes_the_visible_surface_one_radius_back():
 # -- the batch step's perception -------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def tiny():
-    ep = tiny_episode()
-    return ep, build_pool([ep])
-
-
 def test_colour_classes_hand_made_pixels():
     rgb = np.zeros((1, 4, 3), np.uint8)
     for j, (colour, shade) in enumerate(

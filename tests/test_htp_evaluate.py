@@ -14,19 +14,12 @@ from envkit import tiny_episode
 from longhot_mjx import cli
 from longhot_mjx.agents.htp.agent import DELEGATE
 from longhot_mjx.env.config import TURN_LEFT, EnvConfig
-from longhot_mjx.env.pool import build_pool
 from longhot_mjx.errors import CheckpointError, ConfigError
 from longhot_mjx.evaluation import htp_step as hs
 from longhot_mjx.evaluation.htp import RunStats, evaluate_htp_pool
 from longhot_mjx.evaluation.registry import htp_method_names
 
 ORACLE_COLOUR = "htp-nearest-frontier-oracle-closeness-colour-nav"
-
-
-@pytest.fixture(scope="module")
-def tiny():
-    ep = tiny_episode()
-    return ep, build_pool([ep])
 
 
 def test_checkpoint_variants_run_and_missing_checkpoints_raise(tiny, tmp_path):

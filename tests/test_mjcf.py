@@ -2,24 +2,20 @@
 
 from __future__ import annotations
 
-import os
+import mujoco
+import numpy as np
+import pytest
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from longhot_mjx.errors import SceneGenerationError  # noqa: E402
-from longhot_mjx.scenes import (  # noqa: E402
-    camera,  # noqa: E402
+from longhot_mjx.errors import SceneGenerationError
+from longhot_mjx.scenes import (
+    camera,
     mjcf,
     objects,
 )
 from longhot_mjx.scenes.apartments import FAMILIES
-from longhot_mjx.scenes.floorplan import AGENT_RADIUS  # noqa: E402
-from longhot_mjx.scenes.occupancy import box_distances  # noqa: E402
-from longhot_mjx.scenes.splits import SPLITS, load_plan  # noqa: E402
+from longhot_mjx.scenes.floorplan import AGENT_RADIUS
+from longhot_mjx.scenes.occupancy import box_distances
+from longhot_mjx.scenes.splits import SPLITS, load_plan
 
 TINY = mjcf.slots_for("tiny")
 STANDARD = mjcf.slots_for("standard")

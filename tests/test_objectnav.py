@@ -66,19 +66,19 @@ def tiny_pool():
 
 
 @pytest.fixture(scope="module")
-def tiny():
+def tiny_nav():
     return Jitted(ObjectNavEnv(tiny_pool(), ObjectNavConfig(render=False)))
 
 
 @pytest.fixture(scope="module")
-def tiny_geodesic_short():
+def tiny_nav_geodesic_short():
     """Geodesic success and a 3-step limit (two settings, one compile)."""
     cfg = ObjectNavConfig(render=False, success_measure="geodesic", max_steps=3)
     return Jitted(ObjectNavEnv(tiny_pool(), cfg))
 
 
-def test_walking_at_the_target_earns_d2o_then_r_obj_and_ends(tiny):
-    states = tiny.rollout(0, 0, [FORWARD] * 7)
+def test_walking_at_the_target_earns_d2o_then_r_obj_and_ends(tiny_nav):
+    states = tiny_nav.rollout(0, 0, [FORWARD] * 7)
     assert float(states[0].pipeline_state.start_distance) == pytest.approx(2.4, abs=0.05)
     # Planar distance 2.15, 1.9, 1.65, 1.4, 1.15, 0.9: reached (d_th = 1.0) on the sixth step.
     for s in states[:5]:
@@ -99,39 +99,39 @@ def test_walking_at_the_target_earns_d2o_then_r_obj_and_ends(tiny):
     assert float(states[6].reward) == 0.0 and float(states[6].metrics["reward/obj"]) == 0.0
 
 
-def test_blocked_forward_costs_the_collision_penalty(tiny):
-    s = tiny.rollout(1, 1, [FORWARD])[0]
+def test_blocked_forward_costs_the_collision_penalty(tiny_nav):
+    s = tiny_nav.rollout(1, 1, [FORWARD])[0]
     np.testing.assert_allclose(s.pipeline_state.world.pose[:2], [1.0, 0.3], atol=1e-6)
     assert float(s.metrics["reward/collision"]) == pytest.approx(-0.01)
     assert float(s.metrics["reward/d2o"]) == 0.0
     assert float(s.reward) == pytest.approx(-0.02)
 
 
-def test_time_limit_ends_without_success(tiny_geodesic_short):
-    states = tiny_geodesic_short.rollout(0, 2, [TURN_LEFT] * 3)
+def test_time_limit_ends_without_success(tiny_nav_geodesic_short):
+    states = tiny_nav_geodesic_short.rollout(0, 2, [TURN_LEFT] * 3)
     assert [float(s.done) for s in states] == [0.0, 0.0, 1.0]
     assert float(states[-1].metrics["success"]) == 0.0 and float(states[-1].metrics["spl"]) == 0.0
 
 
-def test_success_measure_through_a_wall(tiny, tiny_geodesic_short):
-    for env, reached in ((tiny, True), (tiny_geodesic_short, False)):
+def test_success_measure_through_a_wall(tiny_nav, tiny_nav_geodesic_short):
+    for env, reached in ((tiny_nav, True), (tiny_nav_geodesic_short, False)):
         s = env.rollout(2, 0, [TURN_LEFT])[0]
         assert float(s.metrics["distance_to_target"]) > 3.0
         assert float(s.metrics["success"]) == float(reached) and float(s.done) == float(reached)
 
 
-def test_one_hot_names_the_colour_then_container_then_goal(tiny):
+def test_one_hot_names_the_colour_then_container_then_goal(tiny_nav):
     expected = [5, 2, 7, CONTAINER_SLOT, GOAL_SLOT]
     for obj, slot in enumerate(expected):
-        onehot = np.asarray(tiny.reset_to(0, obj).obs["target"])
+        onehot = np.asarray(tiny_nav.reset_to(0, obj).obs["target"])
         assert onehot.shape == (NUM_TARGET_SLOTS,) and onehot.dtype == np.float32
         assert onehot.sum() == 1.0 and int(onehot.argmax()) == slot
     with pytest.raises(LongHotError, match="outside 0..4"):
-        tiny.env.reset_to(0, target=5)
+        tiny_nav.env.reset_to(0, target=5)
 
 
-def test_drawn_targets_cover_the_objects_and_skip_those_already_reached(tiny):
-    env = tiny.env
+def test_drawn_targets_cover_the_objects_and_skip_those_already_reached(tiny_nav):
+    env = tiny_nav.env
     states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), 400))
     ep = np.asarray(states.pipeline_state.world.episode)
     obj = np.asarray(states.pipeline_state.target)
@@ -144,8 +144,8 @@ def test_drawn_targets_cover_the_objects_and_skip_those_already_reached(tiny):
     np.testing.assert_array_equal(np.asarray(states.done), 0.0)
 
 
-def test_invalid_actions_are_rejected(tiny):
-    env, state = tiny.env, tiny.reset_to(0, 0)
+def test_invalid_actions_are_rejected(tiny_nav):
+    env, state = tiny_nav.env, tiny_nav.reset_to(0, 0)
     for bad in (3, 4, -1, 7):  # PICKUP and DROP are not object-nav actions
         with pytest.raises(LongHotError, match="outside the object-nav action set"):
             env.step(state, jnp.int32(bad))
@@ -155,7 +155,7 @@ def test_invalid_actions_are_rejected(tiny):
     with pytest.raises(LongHotError, match="batch indices \\[1\\]"):
         make_batched_env(env, 2).step(pair, jnp.array([0, 3]))
     # Inside jit an invalid action cannot raise: it is a flagged no-op.
-    s = tiny.step(state, jnp.int32(3))
+    s = tiny_nav.step(state, jnp.int32(3))
     assert bool(s.info["invalid_action"])
     np.testing.assert_array_equal(s.pipeline_state.world.pose, state.pipeline_state.world.pose)
 

@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 import pytest
@@ -20,9 +17,9 @@ from longhot_mjx.training.checkpoint import save_checkpoint
 from longhot_mjx.training.ppo import TrainConfig
 
 
-def test_navigation_tasks_skip_objects_already_within_reach():
+def test_navigation_tasks_skip_objects_already_within_reach(tiny):
     # Start (1, 1): targets at 1.0, 1.41 and 4.0 m, the container at 4.47 m, the goal at 5.52 m.
-    pool = build_pool([tiny_episode()])
+    _, pool = tiny
     np.testing.assert_array_equal(navigation_tasks(pool, 1.5), [[0, 2], [0, 3], [0, 4]])
     np.testing.assert_array_equal(navigation_tasks(pool, 1.2), [[0, 1], [0, 2], [0, 3], [0, 4]])
     assert navigation_tasks(pool, 6.0).shape == (0, 2)

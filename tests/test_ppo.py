@@ -3,20 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 from pathlib import Path
 
 import jax
 import numpy as np
 import pytest
 
-from envkit import tiny_env, tiny_episode
+from envkit import tiny_env
 from longhot_mjx.agents.networks import NetworkConfig
 from longhot_mjx.env.objectnav import ObjectNavConfig, ObjectNavEnv
-from longhot_mjx.env.pool import build_pool
 from longhot_mjx.errors import CheckpointError, ConfigError
 from longhot_mjx.evaluation.evaluate import evaluate_pool
 from longhot_mjx.training.checkpoint import load_policy, resume_runner, save_runner
@@ -163,8 +158,8 @@ def test_checkpoint_resume_and_evaluate(trainer, trained, tmp_path):
 
 
 @pytest.mark.slow
-def test_objectnav_agent_trains_on_objectnav_env(tmp_path):
-    env = ObjectNavEnv(build_pool([tiny_episode()]), ObjectNavConfig(resolution=16, max_steps=6))
+def test_objectnav_agent_trains_on_objectnav_env(tiny, tmp_path):
+    env = ObjectNavEnv(tiny[1], ObjectNavConfig(resolution=16, max_steps=6))
     net = NetworkConfig(hidden_size=8, visual_features=8, cnn_padding="SAME")
     cfg = TrainConfig(
         agent="objectnav", network=net, num_envs=4, num_steps=8, total_env_steps=64, num_minibatches=2

@@ -9,20 +9,17 @@ Run with ``-s`` to see the measured figures.
 from __future__ import annotations
 
 import math
-import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from longhot_mjx.render import raycast  # noqa: E402
-from longhot_mjx.render.host import HostRenderer  # noqa: E402
-from longhot_mjx.scenes import mjcf, objects  # noqa: E402
-from longhot_mjx.scenes.camera import CameraConfig  # noqa: E402
-from longhot_mjx.scenes.splits import SPLITS, load_grid, load_plan  # noqa: E402
+from longhot_mjx.render import raycast
+from longhot_mjx.render.host import HostRenderer
+from longhot_mjx.scenes import mjcf, objects
+from longhot_mjx.scenes.camera import CameraConfig
+from longhot_mjx.scenes.splits import SPLITS, load_grid, load_plan
 
 SEEDS = (SPLITS["train"][1][0], SPLITS["train"][1][7], SPLITS["val"][1][5], SPLITS["test"][1][3])
 POSES_PER_SCENE = 15

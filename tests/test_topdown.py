@@ -13,7 +13,7 @@ PPM = 20
 
 
 @pytest.fixture(scope="module")
-def tiny():
+def tiny_scene():
     return load_plan("tiny", 0), load_grid("tiny", 0)
 
 
@@ -22,8 +22,8 @@ def _at(img: np.ndarray, plan, xy) -> np.ndarray:
     return img[r, c]
 
 
-def test_world_to_pixel_is_north_up(tiny):
-    plan, _ = tiny
+def test_world_to_pixel_is_north_up(tiny_scene):
+    plan, _ = tiny_scene
     rows, cols = map_shape(plan, PPM)
     assert (rows, cols) == (int(np.ceil((6 + 2 * topdown.MARGIN) * PPM)), int(np.ceil((8 + 1) * PPM)))
     m = topdown.MARGIN
@@ -36,8 +36,8 @@ def test_world_to_pixel_is_north_up(tiny):
     assert world_to_pixel(np.zeros((3, 4, 2)), plan, PPM).shape == (3, 4, 2)
 
 
-def test_scene_colours_and_object_pixels(tiny):
-    plan, grid = tiny
+def test_scene_colours_and_object_pixels(tiny_scene):
+    plan, grid = tiny_scene
     targets = np.array([[1.0, 1.0], [2.0, 5.0], [7.0, 1.0]])
     rgb = np.array([[0.2, 0.4, 0.6], [0.9, 0.1, 0.3], [0.0, 1.0, 1.0]])
     img = draw_topdown(
@@ -63,8 +63,8 @@ def test_scene_colours_and_object_pixels(tiny):
     assert _at(img, plan, (5.0, 1.2)).astype(int).sum() < 150  # the start arrow, pointing north
 
 
-def test_defaults_and_determinism(tiny):
-    plan, _ = tiny
+def test_defaults_and_determinism(tiny_scene):
+    plan, _ = tiny_scene
     bare = draw_topdown(plan)
     assert bare.shape[:2][1] == map_shape(plan)[1]
     targets = np.array([[1.0, 1.0], [3.0, 5.0]])
@@ -79,8 +79,8 @@ def test_defaults_and_determinism(tiny):
     assert big.shape[1] == map_shape(load_plan("standard", 2000), 10)[1]
 
 
-def test_bad_input(tiny):
-    plan, _ = tiny
+def test_bad_input(tiny_scene):
+    plan, _ = tiny_scene
     with pytest.raises(ValueError, match="target_rgb"):
         draw_topdown(plan, targets=np.zeros((3, 2)), target_rgb=np.zeros((2, 3)))
     with pytest.raises(ValueError, match="pixels_per_metre"):

@@ -9,7 +9,6 @@ the clip distance white).
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +47,6 @@ def reference_path(grid, ep) -> np.ndarray:
 
 def render_start_view(ep, size: int = 256) -> tuple[np.ndarray, np.ndarray, float]:
     """RGB uint8 ``(size, size, 3)``, depth float32 ``(size, size)`` at the start pose, and the depth clip."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
     from longhot_mjx.render.host import HostRenderer
     from longhot_mjx.scenes import mjcf
     from longhot_mjx.scenes.camera import CameraConfig

@@ -9,10 +9,7 @@ A candidate collides when any contact of the agent sphere has a negative distanc
 from __future__ import annotations
 
 import functools
-import os
 from collections.abc import Callable
-
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 import jax
 import jax.numpy as jnp

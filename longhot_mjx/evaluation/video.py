@@ -26,21 +26,19 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-from longhot_mjx.env.config import ACTION_NAMES, EnvConfig  # noqa: E402
-from longhot_mjx.env.pool import EpisodePool  # noqa: E402
-from longhot_mjx.env.rules import DELIVERED, HELD, WorldState  # noqa: E402
-from longhot_mjx.env.wrappers import VmapWrapper  # noqa: E402
-from longhot_mjx.errors import LongHotError  # noqa: E402
-from longhot_mjx.evaluation.methods import Policy  # noqa: E402
-from longhot_mjx.evaluation.rollout import RECORD_KEYS, batch_schedule, make_rollout, rollout_step  # noqa: E402
-from longhot_mjx.scenes.floorplan import FloorPlan  # noqa: E402
-from longhot_mjx.scenes.occupancy import OccupancyGrid  # noqa: E402
+from longhot_mjx.env.config import ACTION_NAMES, EnvConfig
+from longhot_mjx.env.pool import EpisodePool
+from longhot_mjx.env.rules import DELIVERED, HELD, WorldState
+from longhot_mjx.env.wrappers import VmapWrapper
+from longhot_mjx.errors import LongHotError
+from longhot_mjx.evaluation.methods import Policy
+from longhot_mjx.evaluation.rollout import RECORD_KEYS, batch_schedule, make_rollout, rollout_step
+from longhot_mjx.scenes.floorplan import FloorPlan
+from longhot_mjx.scenes.occupancy import OccupancyGrid
 
 #: Side (pixels) of the egocentric pictures in a video, and its frame rate.
 VIDEO_SIZE = 256

@@ -16,15 +16,12 @@ The agent's own collision sphere (geom group `GROUP_AGENT`) is never drawn; the 
 from __future__ import annotations
 
 import math
-import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import mujoco
+import numpy as np
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-from longhot_mjx.scenes import mjcf, objects  # noqa: E402
-from longhot_mjx.scenes.camera import CameraConfig  # noqa: E402
+from longhot_mjx.scenes import mjcf, objects
+from longhot_mjx.scenes.camera import CameraConfig
 
 
 def vertical_fovy_deg(config: CameraConfig) -> float:
