@@ -53,7 +53,7 @@ def test_round_trip_gives_identical_actions(saved):
         b, d = ref.act(carry, obs, resets, jax.random.PRNGKey(1), greedy)
         np.testing.assert_array_equal(a, b)
         np.testing.assert_array_equal(c, d)
-    info, p2, o2 = load_train_state(path, "oraclemap_occ")
+    info, _, o2 = load_train_state(path, "oraclemap_occ")
     assert jax.tree.all(jax.tree.map(lambda a, b: bool(np.array_equal(a, b)), o2, opt_state))
 
 

@@ -99,7 +99,7 @@ def test_a_world_left_out_of_a_call_keeps_its_state(tiny):
     key = jax.random.PRNGKey(0)
     fwd = jnp.zeros(2, jnp.int32)  # FORWARD for both
     f = jnp.zeros(2, bool)
-    full, out_full = hs.step_batch(spec, spec.make_env(pool), {}, batch, fwd, fwd, f, f, fwd, fwd, key)
+    full, _ = hs.step_batch(spec, spec.make_env(pool), {}, batch, fwd, fwd, f, f, fwd, fwd, key)
     only0 = jnp.array([True, False])
     part, out_part = hs.step_batch(spec, spec.make_env(pool), {}, batch, fwd, fwd, f, f, fwd, fwd, key, only0)
     w0, w_full, w_part = (b.state.pipeline_state for b in (batch, full, part))

@@ -212,7 +212,7 @@ def test_hidden_cylinder_is_not_rendered():
     boxes = [wall_x(4.0)]
     shown = make_scene(boxes, [(3, (2.0, 0.0))])
     hidden = shown.with_cylinders(shown.cyl_xy, jnp.zeros(raycast.NUM_CYLINDERS, bool))
-    _, d_shown, c_shown = run(shown, (0.0, 0.0, 0.0))
+    _, _, c_shown = run(shown, (0.0, 0.0, 0.0))
     rgb_h, d_hidden, c_hidden = run(hidden, (0.0, 0.0, 0.0))
     assert (c_shown == objects.CLASS_TARGET).sum() > 50
     assert not np.any(c_hidden == objects.CLASS_TARGET)

@@ -92,11 +92,6 @@ class AgentKind:
     env_overrides: tuple[tuple[str, Any], ...] = ()
     description: str = ""
 
-    @property
-    def method_name(self) -> str:
-        """The name of its evaluation method (dashes for underscores, as the CLI spells methods)."""
-        return self.name.replace("_", "-")
-
     def load_env_config(self, path: str | None = None, overrides: Iterable[str] = ()) -> Any:
         """Its task's env config from `path` (None: the packaged file) and dotted overrides, checked."""
         config = self.task.load_config(path, overrides)

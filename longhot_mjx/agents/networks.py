@@ -1,6 +1,6 @@
 """The flat recurrent agents of docs/task.md §7 as flax linen modules (jittable).
 
-`make_network(kind, config)` builds an `ActorCritic` for one of `KINDS`:
+`make_network(kind, config)` builds an `ActorCritic` for one of `agents.kinds.AGENT_KINDS`:
 
   nomap              RGB-D CNN (kernels 8/4/3, strides 4/2/1, channels 32/64/32 -> Dense 512), O_h and O_g
                      -> Dense 32 each, previous-action embedding 32, GRU core, policy and value heads.
@@ -41,8 +41,7 @@ from longhot_mjx.env.objectnav import ObjectNavConfig
 from longhot_mjx.env.observations import MAP_OBJECT_CLASSES
 from longhot_mjx.errors import ConfigError
 
-#: The registered agent kinds (`agents.kinds`), and each one's action count.
-KINDS = tuple(AGENT_KINDS)
+#: Each registered agent kind's (`agents.kinds.AGENT_KINDS`) action count.
 NUM_ACTIONS_OF_KIND = {name: kind.num_actions for name, kind in AGENT_KINDS.items()}
 #: Occupancy classes of map channel 0 (outside, free, obstacle), then object classes of channel 1.
 MAP_CLASSES = (3, MAP_OBJECT_CLASSES)

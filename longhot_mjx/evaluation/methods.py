@@ -73,7 +73,8 @@ def env_config_run(method: str, config: EnvConfig, checkpoint: str | None) -> En
 
 
 def checkpoint_policy(kind: str) -> Callable[..., Policy]:
-    """A factory of the trained flat agent `kind` (networks.KINDS) loaded from a checkpoint folder.
+    """A factory of the trained flat agent `kind` (`agents.kinds.AGENT_KINDS`) loaded from a checkpoint
+    folder.
 
     The GRU carry is zeroed where a world's episode starts (its step counter is 0); actions are sampled
     from the policy with the rollout's key. The env gets the checkpoint's rendering and oracle map settings.

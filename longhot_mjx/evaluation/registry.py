@@ -33,8 +33,6 @@ FAMILY_FLAGS: dict[str, frozenset[str]] = {
     ),
     "objectnav": frozenset(),
 }
-#: Every optional flag some method refuses (the checks of `check_flags`).
-OPTIONAL_FLAGS = frozenset().union(*FAMILY_FLAGS.values(), {"--checkpoint", "--closeness"})
 
 
 @dataclasses.dataclass(frozen=True)

@@ -100,8 +100,6 @@ class ClosenessTrainer:
     config: ClosenessTrainConfig
     pool: EpisodePool
     init: Callable[[jax.Array], ClosenessTrainState]
-    #: (state, pool, nav_box) -> (state, metrics of each step (steps_per_call,)); jitted.
-    train_chunk: Callable[..., tuple[ClosenessTrainState, dict[str, jax.Array]]]
     #: (state, pool, nav_box) -> (state, metrics (n,)) for n steps, jitted per n.
     steps: Callable[[int], Callable[..., tuple[ClosenessTrainState, dict[str, jax.Array]]]]
     nav_box: jax.Array
@@ -197,7 +195,6 @@ def make_closeness_train(config: ClosenessTrainConfig, pool: EpisodePool) -> Clo
         config=config,
         pool=pool,
         init=jax.jit(init),
-        train_chunk=steps(config.steps_per_call),
         steps=steps,
         nav_box=nav_box,
     )

@@ -118,7 +118,6 @@ class EpisodeMap:
         self.start = tuple(float(v) for v in start_pose)
         self.target_rgb = [_u8(c) for c in np.asarray(target_rgb, np.float64).reshape(-1, 3)]
         rows, cols = map_shape(plan, ppm)
-        self.map_rows = rows
         entries: list[tuple[str, tuple]] = [("agent path", AGENT_PATH)]
         if self.target_rgb:
             entries.append(("targets", self.target_rgb[0]))

@@ -280,13 +280,6 @@ class ExploredMap:
         return view
 
     @property
-    def evidence(self) -> np.ndarray:
-        """int8 ``(n, n)`` read-only view of the per-cell evidence (positive: occupied)."""
-        view = self._evidence.view()
-        view.flags.writeable = False
-        return view
-
-    @property
     def observed_bounds(self) -> tuple[int, int, int, int] | None:
         """``(iy0, iy1, ix0, ix1)`` half-open bounds of every cell seen so far, or None before the first."""
         return None if self._bounds is None else tuple(self._bounds)  # type: ignore[return-value]
