@@ -8,7 +8,7 @@ module (its policy or agent) and one `register_method` call:
 
     register_method(Method(
         "my-agent", "flat", "my trained agent", agent_kind="my_agent", default_checkpoint="my_agent",
-        build=lambda: flat_policy_factory("my_agent"),
+        build=_flat("my_agent"),
     ))
 
 This module imports nothing heavy (the parser reads it); `build` imports the method's stack when called.
