@@ -14,19 +14,12 @@ from envkit import tiny_episode
 from longhot_mjx import cli
 from longhot_mjx.agents.htp.agent import DELEGATE
 from longhot_mjx.env.config import TURN_LEFT, EnvConfig
-from longhot_mjx.env.pool import build_pool
 from longhot_mjx.errors import CheckpointError, ConfigError
 from longhot_mjx.evaluation import htp_step as hs
 from longhot_mjx.evaluation.htp import RunStats, evaluate_htp_pool
 from longhot_mjx.evaluation.registry import htp_method_names
 
 ORACLE_COLOUR = "htp-nearest-frontier-oracle-closeness-colour-nav"
-
-
-@pytest.fixture(scope="module")
-def tiny():
-    ep = tiny_episode()
-    return ep, build_pool([ep])
 
 
 def test_checkpoint_variants_run_and_missing_checkpoints_raise(tiny, tmp_path):
@@ -106,7 +99,7 @@ def test_a_world_left_out_of_a_call_keeps_its_state(tiny):
     key = jax.random.PRNGKey(0)
     fwd = jnp.zeros(2, jnp.int32)  # FORWARD for both
     f = jnp.zeros(2, bool)
-    full, out_full = hs.step_batch(spec, spec.make_env(pool), {}, batch, fwd, fwd, f, f, fwd, fwd, key)
+    full, _ = hs.step_batch(spec, spec.make_env(pool), {}, batch, fwd, fwd, f, f, fwd, fwd, key)
     only0 = jnp.array([True, False])
     part, out_part = hs.step_batch(spec, spec.make_env(pool), {}, batch, fwd, fwd, f, f, fwd, fwd, key, only0)
     w0, w_full, w_part = (b.state.pipeline_state for b in (batch, full, part))
@@ -155,12 +148,13 @@ class AlwaysDelegate:
 
 def test_pooling_episodes_in_chunks_changes_no_record(tmp_path, monkeypatch):
     import longhot_mjx.evaluation.htp as htp
+    import longhot_mjx.evaluation.htp_hosts as hosts
     from longhot_mjx.agents.networks import NetworkConfig, random_params
     from longhot_mjx.env.objectnav import ObjectNavConfig
     from longhot_mjx.training.checkpoint import save_checkpoint
     from longhot_mjx.training.ppo import TrainConfig
 
-    monkeypatch.setattr(htp, "make_agent", lambda config, colour_nav: AlwaysDelegate())
+    monkeypatch.setattr(hosts, "make_agent", lambda config, colour_nav: AlwaysDelegate())
     net = NetworkConfig(hidden_size=8, visual_features=8, state_features=8, action_embedding=8)
     train = TrainConfig(agent="objectnav", network=net, num_envs=4, num_steps=8, total_env_steps=320)
     params = random_params("objectnav", net, ObjectNavConfig(), seed=2)
