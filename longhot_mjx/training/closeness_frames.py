@@ -22,8 +22,9 @@ every other output. Choices left open by the paper ("d is the true distance to t
   target pixel is assigned to the target whose cylinder contains the pixel's back-projected hit point).
   Out of view, occluded by walls or furniture, or beyond 5 m all give 0 (docs/task.md §7's "found").
 
-Used by `training.supervised` (training and evaluation frames) and `evaluation.htp_step` (the oracle
-closeness, `frame_at`). All functions here are jittable.
+Used by `training.supervised` (training and evaluation frames), `training.autoencoder` (F_A's frames and
+their target-pixel masks) and `evaluation.htp_step` (the oracle closeness, `frame_at`). All functions here
+are jittable.
 """
 
 from __future__ import annotations
@@ -86,6 +87,8 @@ class ClosenessBatch:
 
     Attributes:
       rgb: uint8 (B, R, R, 3). depth: float32 (B, R, R, 1) planar depth (m), clipped to max_depth.
+      classes: int8 (B, R, R) the renderer's class image (`objects.CLASS_*`: target, container, goal pixels,
+        ...), e.g. the target-pixel mask of the auto-encoder's weighted loss.
       labels: float32 (B, 10) closeness labels.
       distance: float32 (B, 10) the distance the label uses (m); `FAR` for objects not in the scene.
       seen: bool (B, 10) the object is in the scene and shown by the frame.
@@ -95,6 +98,7 @@ class ClosenessBatch:
 
     rgb: jax.Array
     depth: jax.Array
+    classes: jax.Array
     labels: jax.Array
     distance: jax.Array
     seen: jax.Array
@@ -245,6 +249,7 @@ def frame_at(
     return ClosenessBatch(
         rgb=rgb,
         depth=depth[..., None],
+        classes=cls.astype(jnp.int8),
         labels=jnp.zeros(NUM_OUTPUTS, jnp.float32).at[slots].set(labels),
         distance=jnp.full(NUM_OUTPUTS, FAR, jnp.float32).at[slots].set(jnp.where(present, dist, FAR)),
         seen=jnp.zeros(NUM_OUTPUTS, bool).at[slots].set(seen),
