@@ -19,7 +19,9 @@ Entry point (host):
 
   python -m longhot_mjx.training.supervised --config configs/train/closeness.yaml --out DIR [key=value ...]
 
-trains, prints progress, writes ``DIR/checkpoint`` (`closeness.save_closeness`) and ``DIR/metrics.json``.
+trains, prints progress, writes ``DIR/checkpoint`` (`closeness.save_closeness`) and ``DIR/metrics.json``;
+``--compare CKPT`` (repeatable) also scores other F_O checkpoints on the same val frames
+(`training.closeness_compare`).
 Host-only: `ClosenessTrainer.train`, `evaluate_closeness`, `build_pools`, `main`.
 """
 
@@ -56,6 +58,7 @@ from longhot_mjx.files import write_json
 from longhot_mjx.render import raycast
 from longhot_mjx.scenes import objects
 from longhot_mjx.scenes.camera import CameraConfig
+from longhot_mjx.training.closeness_compare import check_comparable, compare_closeness, comparison_lines
 from longhot_mjx.training.closeness_frames import (
     ClosenessBatch,
     SamplingConfig,
@@ -400,10 +403,17 @@ def build_pools(config: ClosenessTrainConfig) -> tuple[EpisodePool, EpisodePool]
     return pool(config.split, config.num_episodes), pool(config.val_split, config.val_episodes)
 
 
-def run(config: ClosenessTrainConfig, out: str | os.PathLike, command: Sequence[str] = ()) -> dict[str, Any]:
-    """Train F_O, evaluate it on the val pool, write ``out/checkpoint`` and ``out/metrics.json`` (host)."""
+def run(
+    config: ClosenessTrainConfig,
+    out: str | os.PathLike,
+    command: Sequence[str] = (),
+    compare: Sequence[str | os.PathLike] = (),
+) -> dict[str, Any]:
+    """Train F_O, evaluate it (and the F_O checkpoints of `compare`, on the same frames) on the val pool,
+    write ``out/checkpoint`` and ``out/metrics.json`` (host)."""
     from longhot_mjx import provenance
 
+    check_comparable(compare, config.network)
     out = Path(out)
     t_start = time.perf_counter()
     print(f"device: {provenance.device()}", flush=True)
@@ -432,6 +442,7 @@ def run(config: ClosenessTrainConfig, out: str | os.PathLike, command: Sequence[
     save_closeness(out / "checkpoint", state.params, config.network, int(state.step), config)
     t1 = time.perf_counter()
     evaluation = evaluate_closeness(state.params, config, val_pool, k_eval)
+    comparison = compare_closeness(compare, config, val_pool, k_eval, evaluation, evaluate_closeness)
     eval_seconds = time.perf_counter() - t1
     metrics = {
         "model": "closeness",
@@ -450,6 +461,7 @@ def run(config: ClosenessTrainConfig, out: str | os.PathLike, command: Sequence[
             # The first chunk's rate includes compilation; the last one's is the steady rate.
             "last_chunk_frames_per_second": history[-1]["frames_per_second"] if history else None,
         },
+        **({"comparison": comparison} if compare else {}),
         "eval_seconds": eval_seconds,
         "checkpoint": "checkpoint",
         "config": to_dict(config),
@@ -468,6 +480,8 @@ def run(config: ClosenessTrainConfig, out: str | os.PathLike, command: Sequence[
         f"f1 {_fmt(ev['f1'])} (score >= {config.network.threshold})",
         flush=True,
     )
+    for line in comparison_lines(comparison):
+        print(line, flush=True)
     return metrics
 
 
@@ -483,6 +497,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, help="YAML config (e.g. configs/train/closeness.yaml)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("overrides", nargs="*", help="dotted overrides, e.g. num_steps=1000 network.resolution=64")
+    p.add_argument(
+        "--compare", action="append", default=[], metavar="CKPT", help="also score this F_O on the val frames"
+    )
     return p
 
 
@@ -492,7 +509,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         config = load_closeness_train_config(args.config, args.overrides)
-        run(config, args.out, ["python", "-m", "longhot_mjx.training.supervised", *argv])
+        run(config, args.out, ["python", "-m", "longhot_mjx.training.supervised", *argv], args.compare)
     except LongHotError as err:
         print(f"supervised: error: {err}", file=sys.stderr)
         return 2
