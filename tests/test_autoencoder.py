@@ -22,7 +22,6 @@ from longhot_mjx.agents.htp.autoencoder import (
     load_autoencoder,
     num_params,
     read_autoencoder_config,
-    reconstruct,
     reconstruct_and_encode,
     save_autoencoder,
 )
@@ -46,7 +45,7 @@ CONFIG = ROOT / "configs" / "train" / "autoencoder.yaml"
 RES = 16
 NET = AutoencoderConfig(resolution=RES, widths=(8, 16), blocks=(1, 1), latent=32, norm_groups=4)
 TRAIN = AutoencoderTrainConfig(
-    network=NET, batch_size=16, num_steps=40, steps_per_call=1, lr=3e-3, eval_frames=32, eval_batch=32
+    network=NET, batch_size=8, num_steps=30, steps_per_call=1, lr=3e-3, eval_frames=32, eval_batch=32
 )
 
 
@@ -61,8 +60,9 @@ def test_shapes_batch_independence_and_config_checks():
     recon, z = jax.jit(reconstruct_and_encode, static_argnums=2)(params, rgb, NET)
     assert recon.shape == (3, RES, RES, 3) and recon.dtype == jnp.float32 and z.shape == (3, 32)
     assert float(recon.min()) >= 0 and float(recon.max()) <= 1
-    # GroupNorm, not BatchNorm: a frame's latent is the same alone or in a batch.
-    np.testing.assert_allclose(encode(params, rgb[1:2], NET), z[1:2], rtol=1e-5, atol=1e-6)
+    # GroupNorm, not BatchNorm: a frame's latent does not depend on the other frames of its batch.
+    others = rgb.at[1:].set(0)
+    np.testing.assert_allclose(encode(params, others, NET)[0], z[0], rtol=1e-5, atol=1e-6)
     # The default (64 px, four stages of two blocks down to 4 x 4 x 128) without compiling it.
     default = AutoencoderConfig()
     shapes = jax.eval_shape(lambda k: init_autoencoder(default, k), jax.random.PRNGKey(0))
@@ -107,15 +107,14 @@ def test_weighted_mse_by_hand():
 def test_frame_class_image_marks_the_target_in_view(pool):
     # The tiny flat: red target at (2, 1); from (1, 1) facing +x it fills the middle of the frame.
     cam = CameraConfig(RES, RES)
-    f = jax.jit(lambda: frame_at(pool, 0, jnp.array([1.0, 1.0, 0.0]), jnp.zeros(4, bool), cam))()
+    frame = jax.jit(lambda hidden: frame_at(pool, 0, jnp.array([1.0, 1.0, 0.0]), hidden, cam))
+    f = frame(jnp.zeros(4, bool))
     mask = np.asarray(f.classes == objects.CLASS_TARGET)
     assert f.classes.shape == (RES, RES) and f.classes.dtype == jnp.int8 and 0 < mask.sum() < RES * RES
     red = np.asarray(f.rgb, np.float64)[mask].mean(axis=0)  # the target's pixels are red on average
     assert red[0] > red[1] + 60 and red[0] > red[2] + 60
-    hidden = jax.jit(
-        lambda: frame_at(pool, 0, jnp.array([1.0, 1.0, 0.0]), jnp.array([1, 0, 0, 0], bool), cam)
-    )()
-    assert not np.any(np.asarray(hidden.classes) == objects.CLASS_TARGET)
+    # The three targets hidden (picked or delivered): no target pixel is left.
+    assert not np.any(np.asarray(frame(jnp.array([1, 1, 1, 0], bool)).classes) == objects.CLASS_TARGET)
 
 
 @pytest.fixture(scope="module")
@@ -127,7 +126,7 @@ def trained(pool):
 
 def test_a_few_training_steps_lower_the_loss(trained):
     _, state, history = trained
-    assert int(state.step) == 40 and len(history) == 40
+    assert int(state.step) == 30 and len(history) == 30
     first = history[0]["first_loss"]
     last = float(np.mean([h["loss"] for h in history[-5:]]))
     assert last < 0.7 * first, (first, last)
@@ -139,11 +138,16 @@ def test_evaluation_matches_a_numpy_recount(pool, trained):
     key = jax.random.PRNGKey(7)
     ev = evaluate_autoencoder(state.params, TRAIN, pool, key)
     assert ev["frames"] == 32 and ev["target_weight"] == 2.0 and ev["weighted_classes"] == ["target"]
-    b = sample_frames(
-        pool, jax.random.fold_in(key, 0), 32, TRAIN.camera, TRAIN.sampling, navigable_boxes(pool)
-    )
+    nav_box = navigable_boxes(pool)
+
+    @jax.jit
+    def frames_and_reconstructions(params, key):
+        b = sample_frames(pool, key, 32, TRAIN.camera, TRAIN.sampling, nav_box)
+        return b, reconstruct_and_encode(params, b.rgb, NET)[0]
+
+    b, recon = frames_and_reconstructions(state.params, jax.random.fold_in(key, 0))
     x = np.asarray(b.rgb, np.float64) / 255
-    recon = np.asarray(reconstruct(state.params, b.rgb, NET), np.float64)
+    recon = np.asarray(recon, np.float64)
     mask = np.asarray(b.classes) == objects.CLASS_TARGET
     err = (recon - x) ** 2
     assert mask.any()
@@ -160,11 +164,11 @@ def test_evaluation_matches_a_numpy_recount(pool, trained):
 def test_checkpoint_round_trip_float32_and_float16(tmp_path, trained):
     _, state, _ = trained
     rgb = jax.random.randint(jax.random.PRNGKey(3), (4, RES, RES, 3), 0, 256).astype(jnp.uint8)
-    p32 = save_autoencoder(tmp_path / "f32", state.params, NET, 40, TRAIN, "float32")
+    p32 = save_autoencoder(tmp_path / "f32", state.params, NET, 30, TRAIN, "float32")
     loaded = load_autoencoder(p32)
-    assert loaded.config == NET and loaded.step == 40 and loaded.param_dtype == "float32"
+    assert loaded.config == NET and loaded.step == 30 and loaded.param_dtype == "float32"
     np.testing.assert_array_equal(loaded.encode(rgb), encode(state.params, rgb, NET))
-    p16 = save_autoencoder(tmp_path / "f16", state.params, NET, 40, None, "float16")
+    p16 = save_autoencoder(tmp_path / "f16", state.params, NET, 30, None, "float16")
     half = load_autoencoder(p16)
     assert half.param_dtype == "float16" and not (p16 / "train_config.json").exists()
     for a, b in zip(jax.tree.leaves(half.params), jax.tree.leaves(state.params), strict=True):

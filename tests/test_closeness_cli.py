@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import jax.numpy as jnp
+import pytest
 
 from longhot_mjx.agents.htp.closeness import NUM_OUTPUTS, OUTPUT_NAMES, load_closeness
 from longhot_mjx.config import config_from_dict
@@ -48,6 +49,35 @@ def test_tiny_run_writes_checkpoint_and_metrics(tmp_path, capsys):
     assert model.step == 4 and model.config == config.network
     scores = model.predict(jnp.zeros((2, 16, 16, 3), jnp.uint8), jnp.ones((2, 16, 16)))
     assert scores.shape == (2, NUM_OUTPUTS) and bool(jnp.all((scores >= 0) & (scores <= 1)))
+
+    # A second run scores the first one's F_O on its own val frames: the same frames and labels as the first
+    # run's evaluation (same val pool and key), so the comparison reproduces that evaluation exactly.
+    again = tmp_path / "again"
+    first = str(out / "checkpoint")
+    assert main(["--config", str(CONFIG), "--out", str(again), "--compare", first, *TINY, "num_steps=2"]) == 0
+    assert f"{first} on the same frames: f1" in capsys.readouterr().out
+    doc = json.loads((again / "metrics.json").read_text())
+    (cmp,) = doc["comparison"]
+    assert cmp["checkpoint"] == first and cmp["step"] == 4
+    assert cmp["evaluation"] == {k: v for k, v in ev.items() if k not in ("split", "episodes", "sampling")}
+    assert doc["training"]["steps"] == 2 and doc["evaluation"] != ev
+    for k, d in cmp["minus_own"].items():
+        assert d is None or d == pytest.approx(ev[k] - doc["evaluation"][k])
+    assert "comparison" not in metrics
+
+
+def test_compare_with_a_checkpoint_of_other_frames_is_refused_before_any_work(tmp_path, capsys):
+    shipped = str(Path(__file__).resolve().parents[1] / "checkpoints" / "closeness_cpu")
+    assert main(["--config", str(CONFIG), "--out", str(tmp_path / "r"), "--compare", shipped, *TINY]) == 2
+    err = capsys.readouterr().err
+    assert (
+        err.startswith("supervised: error: --compare") and "64 px" in err and "this run renders 16 px" in err
+    )
+    assert not (tmp_path / "r").exists()
+    assert (
+        main(["--config", str(CONFIG), "--out", str(tmp_path / "r"), "--compare", str(tmp_path), *TINY]) == 2
+    )
+    assert "not a checkpoint folder" in capsys.readouterr().err and not (tmp_path / "r").exists()
 
 
 def test_bad_override_is_a_one_line_error(tmp_path, capsys):
