@@ -10,7 +10,7 @@ import pytest
 from jax import lax
 
 from longhot_mjx.agents.conv import conv_for_backend, conv_general_dilated
-from longhot_mjx.agents.networks import ConvEncoder
+from longhot_mjx.agents.layers import ConvEncoder
 
 # (kernel, strides, padding, input size, channels in, channels out): the RGB-D and map encoders' layers,
 # SAME with uneven padding, a non-square kernel with unequal strides, explicit padding.
