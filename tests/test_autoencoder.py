@@ -252,3 +252,16 @@ def test_entry_point_writes_checkpoint_metrics_and_a_picture(tmp_path, capsys):
     assert "reconstructions: error:" in err and "autoencoder: error:" in err and "F_A metrics" in err
     assert main(["--config", str(CONFIG), "--out", str(tmp_path / "x"), "batch_sise=8"]) == 2
     assert "batch_sise" in capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
+def test_shipped_checkpoint_loads_small_and_encodes():
+    shipped = ROOT / "checkpoints" / "autoencoder_cpu"
+    fa = load_autoencoder(shipped)
+    assert fa.param_dtype == "float16" and fa.config.latent == 32 and fa.config.blocks == (2, 2, 2, 2)
+    assert sum(f.stat().st_size for f in shipped.rglob("*") if f.is_file()) < 3_000_000
+    metrics = json.loads((ROOT / "checkpoints" / "autoencoder_cpu.metrics.json").read_text())
+    assert metrics["training"]["steps"] == fa.step and metrics["parameters"] == num_params(fa.params)
+    ev = metrics["evaluation"]
+    assert ev["mse"] < 0.5 * ev["baseline_mse"] and ev["target_mse"] < ev["baseline_target_mse"]
+    z = fa.encode(jnp.zeros((1, 64, 64, 3), jnp.uint8))
+    assert z.shape == (1, 32) and bool(jnp.all(jnp.isfinite(z)))
