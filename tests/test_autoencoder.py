@@ -31,13 +31,12 @@ from longhot_mjx.scenes import objects
 from longhot_mjx.scenes.camera import CameraConfig
 from longhot_mjx.training.autoencoder import (
     AutoencoderTrainConfig,
-    evaluate_autoencoder,
     load_autoencoder_train_config,
     main,
     make_autoencoder_train,
-    pixel_mask,
     weighted_mse,
 )
+from longhot_mjx.training.autoencoder_eval import evaluate_autoencoder, pixel_mask
 from longhot_mjx.training.closeness_frames import SamplingConfig, frame_at, navigable_boxes, sample_frames
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -13,9 +13,9 @@ more, which is the point of the weighting.
 
 Training (`make_autoencoder_train`): Adam with gradient-norm clipping and optional cosine decay; a chunk of
 `steps_per_call` steps is one jitted `lax.scan` (on a CPU use 1, as for F_O). Evaluation
-(`evaluate_autoencoder`): a fixed set of frames of held-out scenes (the val split): the MSE over all
-pixels, the weighted MSE, the MSE over target pixels alone, and the MSE of the best image-blind predictor
-(each pixel's mean over those frames) for scale.
+(`training.autoencoder_eval.evaluate_autoencoder`): a fixed set of frames of held-out scenes (the val
+split): the MSE over all pixels, the weighted MSE, the MSE over target pixels alone, and the MSE of the best
+image-blind predictor (each pixel's mean over those frames) for scale.
 
 Entry point (host):
 
@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import functools
 import os
 import sys
 import time
@@ -68,6 +67,7 @@ from longhot_mjx.files import (
 from longhot_mjx.render import raycast
 from longhot_mjx.scenes import objects
 from longhot_mjx.scenes.camera import CameraConfig
+from longhot_mjx.training.autoencoder_eval import evaluate_autoencoder, pixel_mask
 from longhot_mjx.training.closeness_frames import SamplingConfig, navigable_boxes, sample_frames
 
 #: Classes that `weighted_classes` may name (the renderer's object classes).
@@ -155,11 +155,6 @@ def load_autoencoder_train_config(
 
 
 # -- loss ----------------------------------------------------------------------------------------
-
-
-def pixel_mask(classes: jax.Array, class_ids: Sequence[int]) -> jax.Array:
-    """bool (B, R, R): pixels of the class image (B, R, R) whose class is one of `class_ids`."""
-    return jnp.isin(classes, jnp.asarray(class_ids, classes.dtype))
 
 
 def weighted_mse(recon: jax.Array, rgb: jax.Array, mask: jax.Array, weight: float = 2.0) -> jax.Array:
@@ -286,101 +281,6 @@ def make_autoencoder_train(config: AutoencoderTrainConfig, pool: EpisodePool) ->
         return cache[n]
 
     return AutoencoderTrainer(config, pool, jax.jit(init), steps, nav_box)
-
-
-# -- evaluation ----------------------------------------------------------------------------------
-
-
-@functools.partial(jax.jit, static_argnames=("batch_size", "camera", "sampling", "network", "layers", "ids"))
-def _eval_sums(
-    params: Any,
-    pool: EpisodePool,
-    nav_box: jax.Array,
-    key: jax.Array,
-    weight: jax.Array,
-    batch_size: int,
-    camera: CameraConfig,
-    sampling: SamplingConfig,
-    network: AutoencoderConfig,
-    layers: int,
-    ids: tuple[int, ...],
-) -> dict[str, jax.Array]:
-    """Sums over one evaluation batch: squared errors (all, weighted, target pixels), pixel counts, and the
-    per-pixel sums of the frames and of their squares (for the image-blind predictor)."""
-    batch = sample_frames(pool, key, batch_size, camera, sampling, nav_box, layers=layers)
-    x = batch.rgb.astype(jnp.float32) / 255.0
-    recon, _ = reconstruct_and_encode(params, batch.rgb, network)
-    mask = pixel_mask(batch.classes, ids)
-    err = jnp.sum((recon - x) ** 2, axis=-1)  # (B, R, R), summed over channels
-    return {
-        "sq_err": jnp.sum(err),
-        "weighted_sq_err": jnp.sum(jnp.where(mask, weight, 1.0) * err),
-        "target_sq_err": jnp.sum(jnp.where(mask, err, 0.0)),
-        "target_pixels": jnp.sum(mask).astype(jnp.float32),
-        "frames_with_target": jnp.sum(jnp.any(mask, axis=(1, 2))).astype(jnp.float32),
-        "x_sum": jnp.sum(x, axis=0),
-        "x2_sum": jnp.sum(x * x, axis=0),
-        "target_x_sum": jnp.sum(jnp.where(mask[..., None], x, 0.0), axis=0),
-        "target_x2_sum": jnp.sum(jnp.where(mask[..., None], x * x, 0.0), axis=0),
-        "target_count": jnp.sum(mask, axis=0).astype(jnp.float32)[..., None],
-    }
-
-
-def evaluate_autoencoder(
-    params: Any,
-    config: AutoencoderTrainConfig,
-    pool: EpisodePool,
-    key: jax.Array,
-    num_frames: int | None = None,
-) -> dict[str, Any]:
-    """Reconstruction errors of F_A on frames of `pool` drawn with `key` (host loop over jitted batches).
-
-    Batch i is ``sample_frames(pool, fold_in(key, i), eval_batch, ...)``; `num_frames` (default
-    ``config.eval_frames``) is rounded up to whole batches. Errors are on the [0, 1] colour scale, averaged
-    over pixels and channels: ``mse``, ``weighted_mse`` (the training loss), ``target_mse`` (target pixels
-    only; None without any), and ``baseline_mse`` / ``baseline_target_mse``, those of predicting every
-    pixel's mean colour over the same frames (an image-blind predictor), with the pixel counts behind them.
-    """
-    nav_box = navigable_boxes(pool)
-    n = int(config.eval_frames if num_frames is None else num_frames)
-    b = min(config.eval_batch, n)
-    num_batches = -(-n // b)
-    static = dict(
-        batch_size=b,
-        camera=config.camera,
-        sampling=config.sampling,
-        network=config.network,
-        layers=config.render_layers,
-        ids=config.class_ids,
-    )
-    total: dict[str, np.ndarray] = {}
-    weight = jnp.float32(config.target_weight)
-    for i in range(num_batches):
-        out = jax.device_get(_eval_sums(params, pool, nav_box, jax.random.fold_in(key, i), weight, **static))
-        for k, v in out.items():
-            total[k] = total.get(k, 0.0) + np.asarray(v, np.float64)
-    frames = num_batches * b
-    values = frames * config.network.resolution**2 * 3
-    tp = float(total["target_pixels"])
-    # The image-blind predictor: each pixel's mean colour m over the frames. Its squared error summed over
-    # frames is sum(x^2) - 2 m sum(x) + m^2 count, over every pixel and over the target pixels alone.
-    m = total["x_sum"] / frames
-    blind = np.sum(total["x2_sum"] - m * total["x_sum"])
-    blind_target = np.sum(
-        total["target_x2_sum"] - 2 * m * total["target_x_sum"] + m * m * total["target_count"]
-    )
-    return {
-        "frames": frames,
-        "mse": float(total["sq_err"]) / values,
-        "weighted_mse": float(total["weighted_sq_err"]) / values,
-        "target_mse": float(total["target_sq_err"]) / (3 * tp) if tp > 0 else None,
-        "baseline_mse": float(blind) / values,
-        "baseline_target_mse": float(blind_target) / (3 * tp) if tp > 0 else None,
-        "target_pixel_fraction": tp / (frames * config.network.resolution**2),
-        "frames_with_target": int(total["frames_with_target"]),
-        "target_weight": config.target_weight,
-        "weighted_classes": list(config.weighted_classes),
-    }
 
 
 # -- entry point (host) ---------------------------------------------------------------------------

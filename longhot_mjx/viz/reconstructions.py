@@ -93,7 +93,8 @@ def example_frames(loaded, split: str, examples: int, min_target_pixels: int, se
     from longhot_mjx.env.pool import build_pool
     from longhot_mjx.errors import CheckpointError
     from longhot_mjx.scenes.episodes import sample_episodes
-    from longhot_mjx.training.autoencoder import AutoencoderTrainConfig, pixel_mask
+    from longhot_mjx.training.autoencoder import AutoencoderTrainConfig
+    from longhot_mjx.training.autoencoder_eval import pixel_mask
     from longhot_mjx.training.closeness_frames import navigable_boxes, sample_frames
 
     file = loaded.path / "train_config.json"
