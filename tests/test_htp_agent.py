@@ -95,13 +95,13 @@ def test_pick_drop_retries_gives_up_after_t_p_and_excludes_until_seen_again():
     assert actions[:7] == [PICKUP, DELEGATE, DELEGATE, PICKUP, DELEGATE, DELEGATE, PICKUP]
     assert resets[:7] == [False, True, False, False, False, False, False]
     assert actions[7] == DELEGATE and actions[8] != DELEGATE  # the 6th object-nav step would exceed T_p
-    assert sim.agent.excluded[red] and sim.agent.pick is None
+    assert sim.agent.tasks.excluded[red] and sim.agent.tasks.pick is None
     # Turned away (another node-direction) the stored 0.72 stays, but the object counts as undiscovered.
     sim.pose[2] = math.pi / 2
     d = sim.step({red: 0.3})
     assert d.info["high_level"].kind == "explore" and sim.agent.best_closeness()[red] == pytest.approx(0.72)
     d = sim.step({red: 0.75})  # a new view above F_O^th brings it back
-    assert not sim.agent.excluded[red] and d.info["high_level"].target == red and d.action == PICKUP
+    assert not sim.agent.tasks.excluded[red] and d.info["high_level"].target == red and d.action == PICKUP
 
 
 def test_successful_pickup_then_the_next_sub_task_interrupts():
@@ -110,8 +110,8 @@ def test_successful_pickup_then_the_next_sub_task_interrupts():
     assert sim.step({red: 0.9}).action == PICKUP
     sim.hand[0] = 1  # picked
     d = sim.step({red: 0.0, blue: 0.6})
-    assert d.info["high_level"].kind == "explore" and sim.agent.pick is None
-    assert sim.agent.pending is None and sim.agent.excluded.sum() == 0
+    assert d.info["high_level"].kind == "explore" and sim.agent.tasks.pick is None
+    assert sim.agent.tasks.pending is None and sim.agent.tasks.excluded.sum() == 0
 
 
 def test_drop_at_goal_delivers_and_a_failed_drop_recollects():
@@ -135,18 +135,18 @@ def test_drop_at_goal_delivers_and_a_failed_drop_recollects():
     sim = make_sim()
     sim.hand[:] = [1, 0, 1]
     sim.step()
-    sim.agent.pending = (DROP, sim.hand.copy(), sim.goal.copy(), sim.pose[:2].copy())
+    sim.agent.tasks.pending = (DROP, sim.hand.copy(), sim.goal.copy(), sim.pose[:2].copy())
     sim.hand[:] = 0
     sim.goal[:] = [1, 0]
-    assert sim.step().action == PICKUP and not sim.agent.excluded[GOAL]
+    assert sim.step().action == PICKUP and not sim.agent.tasks.excluded[GOAL]
     sim.hand[2] = 1
-    assert sim.step().action != PICKUP and sim.agent.recollect == 0
+    assert sim.step().action != PICKUP and sim.agent.tasks.recollect == 0
 
     sim = make_sim()
     sim.hand[:] = [1, 1, 0]
     assert sim.step({GOAL: 0.8}).action == DROP
     sim.hand[:] = 0  # dropped, nothing delivered: the goal was not in reach
-    assert sim.step().action == PICKUP and sim.agent.excluded[GOAL]
+    assert sim.step().action == PICKUP and sim.agent.tasks.excluded[GOAL]
     sim.hand[0] = 1
     assert sim.step().action == PICKUP
     sim.hand[1] = 1
@@ -170,8 +170,8 @@ def test_a_failed_drop_silences_the_goal_there_so_a_false_closeness_cannot_loop(
         assert d.action not in (DROP, PICKUP)
         if np.hypot(*sim.pose[:2]) >= 0.9:
             break
-    assert sim.agent.excluded[GOAL] and sim.agent.best_closeness()[GOAL] == 0.0
-    assert len(sim.agent.failed_drops) == 1
+    assert sim.agent.tasks.excluded[GOAL] and sim.agent.best_closeness()[GOAL] == 0.0
+    assert len(sim.agent.tasks.failed_drops) == 1
     sim.pose[:2] = [1.5, 0.0]  # away from the failed spot a view above F_O^th counts again
     assert sim.step(false_goal).action == DROP
 
