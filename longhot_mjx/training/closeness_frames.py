@@ -121,7 +121,7 @@ def navigable_boxes(pool: EpisodePool) -> jax.Array:
     return jnp.stack([x0, y0, x1, y1], axis=-1).astype(jnp.int32)
 
 
-def _is_navigable(pool: EpisodePool, ep: jax.Array, xy: jax.Array) -> jax.Array:
+def is_navigable(pool: EpisodePool, ep: jax.Array, xy: jax.Array) -> jax.Array:
     """bool (...): the cell under each point (..., 2) is on episode `ep`'s grid and navigable."""
     h, w = pool.navigable.shape[-2:]
     ij = jnp.floor((xy - pool.grid_origin[ep]) / pool.cell_size).astype(jnp.int32)
@@ -154,7 +154,7 @@ def sample_pose(
     lo, hi = nav_box[ep, :2], nav_box[ep, 2:]
     cells = jax.random.randint(k_u, (t, 2), lo, hi + 1)
     uni = pool.grid_origin[ep] + (cells + jax.random.uniform(k_uj, (t, 2))) * pool.cell_size
-    uni_xy, uni_ok = _first_valid(uni, _is_navigable(pool, ep, uni))
+    uni_xy, uni_ok = _first_valid(uni, is_navigable(pool, ep, uni))
     uni_xy = jnp.where(uni_ok, uni_xy, pool.start_pose[ep, :2])
 
     obj_xy = object_positions(pool, ep)
@@ -162,7 +162,7 @@ def sample_pose(
     r = jax.random.uniform(k_r, (t,), minval=sampling.near_min, maxval=sampling.near_max)
     a = jax.random.uniform(k_a, (t,), minval=-jnp.pi, maxval=jnp.pi)
     near = target + r[:, None] * jnp.stack([jnp.cos(a), jnp.sin(a)], axis=-1)
-    near_xy, near_ok = _first_valid(near, _is_navigable(pool, ep, near))
+    near_xy, near_ok = _first_valid(near, is_navigable(pool, ep, near))
 
     use_near = near_ok & (jax.random.uniform(k_mode) < sampling.near_fraction)
     jitter = math.radians(sampling.yaw_jitter_deg)
