@@ -16,12 +16,12 @@ from longhot_mjx.agents.htp.frontiers import (
     FrontierConfig,
     FrontierTracker,
     NearestFrontier,
-    NodeDirectionScorer,
     detect_frontiers,
     select_frontier,
 )
 from longhot_mjx.agents.htp.graph import TopologicalGraph
 from longhot_mjx.agents.htp.mapping import FREE, OCCUPIED, UNKNOWN, ExploredMap, MapWindow, world_to_map
+from longhot_mjx.agents.htp.weighting import NodeDirectionScorer, frontier_mask
 from longhot_mjx.env import rules
 from longhot_mjx.env.collision import analytic_collides
 from longhot_mjx.env.config import TURN_LEFT, EnvConfig
@@ -179,7 +179,7 @@ def test_representative_frontier_per_node_direction():
     )
     # Parent 7: points at x 0.55, 1.55, 5.05 (the unreachable one left out) -> mean x 2.38 -> the second.
     assert fr.node_direction_representatives(fs) == {7: 1, 9: 3}
-    mask = fr.frontier_mask(fs, num_nodes=1)
+    mask = frontier_mask(fs, num_nodes=1)
     assert mask.shape == (1, 12) and mask[0].tolist() == [i in (7, 9) for i in range(12)]
 
 

@@ -14,7 +14,12 @@
    best stored closeness of every object; a sub-task other than the running one interrupts it;
 4. runs the sub-task's module:
 
-   * **Explore**: frontier exploration (`explore.Explorer.explore`; NearestFrontier by default);
+   * **Explore**: frontier exploration (`explore.Explorer.explore`): NearestFrontier (the shortest path,
+     `frontiers.NearestFrontier`) by default; with an exploration-score source (``exploration``,
+     `weighting.ExplorationScores`) the paper's weighted frontier exploration: the frontier of the
+     node-direction with the highest score F_E (`weighting.WeightedFrontier`; HTP-CNN's source stores
+     each frame's three scores at theta - 1, theta, theta + 1 of the current node,
+     `weighting.FrameExplorationScores`), over frontier segments with per-cell parents;
    * **Exhausted exploration** (cases the paper leaves open): with no frontier left the agent *revisits*:
      it runs the pick-drop module for the still-needed object with the highest stored closeness, however
      low (`pickdrop.TaskState.revisit_target`). With nothing to revisit it *sweeps*
@@ -48,7 +53,7 @@ import numpy as np
 from longhot_mjx.agents.htp.astar import MOVING, PointNavController, face_heading
 from longhot_mjx.agents.htp.controller import GOAL, NUM_OBJECTS, TaskKnowledge, high_level_action
 from longhot_mjx.agents.htp.explore import Explorer, ExploreState
-from longhot_mjx.agents.htp.frontiers import FrontierTracker, NearestFrontier
+from longhot_mjx.agents.htp.frontiers import FrontierScorer, FrontierTracker, NearestFrontier
 from longhot_mjx.agents.htp.graph import TopologicalGraph, direction_to_heading
 from longhot_mjx.agents.htp.interface import (
     CLOSENESS_SLOT,
@@ -67,6 +72,7 @@ from longhot_mjx.agents.htp.navigation import (
 )
 from longhot_mjx.agents.htp.passable import PassableObjectsMap
 from longhot_mjx.agents.htp.pickdrop import PickDropAttempt, TaskState
+from longhot_mjx.agents.htp.weighting import ExplorationScores, WeightedFrontier
 from longhot_mjx.env.config import DROP, FORWARD, PICKUP, TURN_LEFT, TURN_RIGHT
 from longhot_mjx.scenes.objects import K_MAX
 
@@ -88,30 +94,45 @@ class StepState:
 
 
 class HTPAgent:
-    """HTP-NearestFrontier for one world (see the module docstring).
+    """HTP for one world (see the module docstring): HTP-NearestFrontier, or with an exploration-score
+    source the score-weighted variant (HTP-CNN with `weighting.FrameExplorationScores`).
 
     Args:
       config: `HTPConfig`.
       object_nav: the object-nav component (default `DelegatedObjectNav`, the checkpoint in the step).
+      exploration: the exploration-score source of weighted frontier exploration (None: NearestFrontier).
     """
 
-    def __init__(self, config: HTPConfig | None = None, object_nav: ObjectNav | None = None):
-        self.config = config or HTPConfig()
+    def __init__(
+        self,
+        config: HTPConfig | None = None,
+        object_nav: ObjectNav | None = None,
+        exploration: ExplorationScores | None = None,
+    ):
+        self.config = cfg = config or HTPConfig()
         self.object_nav: ObjectNav = object_nav if object_nav is not None else DelegatedObjectNav()
-        self.map = ExploredMap(self.config.map)
-        self.nav_map = PassableObjectsMap(self.map, self.config.object_clear_radius)
-        self.graph = TopologicalGraph(self.config.graph, {CLOSENESS_SLOT: NUM_OBJECTS})
-        self.tracker = FrontierTracker(self.config.graph.num_directions)
-        self.controller = PointNavController(self.config.planner, self.config.controller)
+        self.exploration = exploration
+        self.map = ExploredMap(cfg.map)
+        self.nav_map = PassableObjectsMap(self.map, cfg.object_clear_radius)
+        slots = {CLOSENESS_SLOT: NUM_OBJECTS, **(exploration.slots if exploration is not None else {})}
+        self.graph = TopologicalGraph(cfg.graph, slots)
+        weighted = exploration is not None
+        self.tracker = FrontierTracker(cfg.graph.num_directions, segments=weighted, config=cfg.frontier)
+        self.controller = PointNavController(cfg.planner, cfg.controller)
+        if exploration is None:
+            scorer: FrontierScorer = NearestFrontier(cfg.frontier_search_radius)
+        else:
+            scorer = WeightedFrontier(exploration, self.graph)
         self.explorer = Explorer(
-            self.config,
+            cfg,
             self.map,
             self.nav_map,
             self.graph,
             self.tracker,
             self.controller,
-            NearestFrontier(self.config.frontier_search_radius),
+            scorer,
             self.drive_to,
+            cfg.score_switch_margin if weighted else cfg.frontier_switch_margin,
         )
         self.target_colours = np.zeros(0, np.int64)
         self.tasks = TaskState()
@@ -146,6 +167,8 @@ class HTPAgent:
         self.tracker.reset()
         self.controller.reset()
         self.object_nav.reset()
+        if self.exploration is not None:
+            self.exploration.reset()
         self.explorer.reset()
         self.tasks = TaskState()
         self.steps = StepState()
@@ -179,6 +202,8 @@ class HTPAgent:
                 self.nav_map.set_object(int(obj), estimate_centre(pose, det[obj, 1], det[obj, 2]))
         loc = self.graph.update(xy, yaw, steps.t)
         self.graph.write(CLOSENESS_SLOT, score.astype(np.float32))
+        if self.exploration is not None:
+            self.exploration.observe(self.graph, obs, loc)
         tasks.excluded &= ~(score > cfg.closeness_threshold)
         info: dict[str, Any] = {"step": steps.t, "subgoal": None, "waypoint": None}
         steps.info = info

@@ -19,7 +19,8 @@ controller and the frontier scorer.
   scored every ``frontier_every`` (4) exploration steps, and at once when the goal stops bordering
   unknown cells (nearest-frontier choices rarely change in between, and the geodesic scoring is the
   agent's costliest part), and the goal only changes for a frontier ``frontier_switch_margin`` (1 m)
-  nearer (two frontiers about as near otherwise keep the agent turning between them). At a reached
+  nearer (two frontiers about as near otherwise keep the agent turning between them; with score-weighted
+  exploration, `weighting`, a frontier ``score_switch_margin`` better). At a reached
   frontier the agent looks around (``look_around_steps`` turns) before the frontier point is given up; an
   unreachable one is given up at once.
 * **Sweep** (`Explorer.sweep`, a case the paper leaves open): with no frontier and nothing to revisit,
@@ -94,6 +95,8 @@ class Explorer:
       graph: the topological graph (the sweep avoids its nodes); tracker: gives frontiers their parents.
       controller: the agent's A* controller; scorer: the frontier scorer (higher is better).
       drive_to: the agent's A* drive to a point (the sweep uses it).
+      switch_margin: the goal frontier changes only for one scoring at least this much more (None: the
+        config's ``frontier_switch_margin``, in the metres of `frontiers.NearestFrontier`'s scores).
     """
 
     def __init__(
@@ -106,8 +109,10 @@ class Explorer:
         controller: PointNavController,
         scorer: FrontierScorer,
         drive_to: DriveTo,
+        switch_margin: float | None = None,
     ):
         self.config = config
+        self.switch_margin = config.frontier_switch_margin if switch_margin is None else float(switch_margin)
         self.map = explored
         self.nav_map = nav_map
         self.graph = graph
@@ -143,7 +148,7 @@ class Explorer:
                 d = np.hypot(*(fs.points - st.frontier_goal).T)
                 cur = int(np.argmin(np.where(np.isfinite(scores), d, np.inf)))
                 near = d[cur] <= cfg.blacklist_radius and np.isfinite(scores[cur])
-                if near and scores[choice] < scores[cur] + cfg.frontier_switch_margin:
+                if near and scores[choice] < scores[cur] + self.switch_margin:
                     choice = cur
             st.frontiers = (fs.points, scores, choice)
             if choice is None:

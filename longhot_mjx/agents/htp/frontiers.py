@@ -32,22 +32,20 @@ Scores: a `FrontierScorer` maps a `FrontierSet` and the agent's position to one 
 (higher is better, ``-inf`` never chosen); `select_frontier` takes the best. `NearestFrontier` scores by
 minus the geodesic distance from the agent over traversable cells (fast marching, as the scene's geodesic
 fields), i.e. the classic nearest frontier by path length on the explored map (a growing search radius
-keeps it to a few milliseconds on large maps). `NodeDirectionScorer`
-gives each node-direction's representative frontier the score of its node-direction (the CNN exploration
-scores written into the graph, or a GCN's Q-values): HTP's weighted frontier exploration.
+keeps it to a few milliseconds on large maps). Score-weighted exploration (the node-direction scores of
+HTP-CNN and HTP-GCN) is `weighting`'s.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
 import scipy.ndimage as ndi
 
-from longhot_mjx.agents.htp.graph import TopologicalGraph, heading_to_direction
+from longhot_mjx.agents.htp.graph import heading_to_direction
 from longhot_mjx.agents.htp.mapping import FREE, UNKNOWN, MapWindow, label_components
 from longhot_mjx.scenes.occupancy import UNREACHABLE, OccupancyGrid
 
@@ -83,6 +81,7 @@ class FrontierSet:
       reachable: bool ``(F,)`` the point is a reachable cell.
       parents: int64 ``(F,)`` flat parent node-directions, -1 until a `FrontierTracker` assigns them.
       window: the `MapWindow` they were found on.
+      reach: bool ``(h, w)`` the window's cells reachable from the agent (`reachable_mask`), or None.
     """
 
     cells: np.ndarray
@@ -94,6 +93,7 @@ class FrontierSet:
     reachable: np.ndarray
     parents: np.ndarray
     window: MapWindow
+    reach: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.sizes)
@@ -158,6 +158,36 @@ def detect_frontiers(
             np.stack([np.bincount(owner, centres[:, j], minlength=f) for j in (0, 1)], -1) / sizes[:, None]
         )
     reach = reachable_mask(window, agent_xy)
+    points, point_cells, reachable = _representative_points(
+        window, cells, centres, centroids, sizes, reach, config
+    )
+    return FrontierSet(
+        cells=cells.astype(np.int64),
+        owner=owner.astype(np.int64),
+        sizes=sizes.astype(np.int64),
+        centroids=centroids,
+        points=points,
+        point_cells=point_cells,
+        reachable=reachable,
+        parents=np.full(f, -1, np.int64),
+        window=window,
+        reach=reach,
+    )
+
+
+def _representative_points(
+    window: MapWindow,
+    cells: np.ndarray,
+    centres: np.ndarray,
+    centroids: np.ndarray,
+    sizes: np.ndarray,
+    reach: np.ndarray,
+    config: FrontierConfig,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(points (F, 2), point_cells (F, 2), reachable (F,)) of frontiers whose cells (sorted by frontier,
+    `sizes` each) have map-frame `centres` (see the module docstring)."""
+    f = len(sizes)
+    cs = window.cell_size
     points = np.zeros((f, 2))
     point_cells = np.zeros((f, 2), np.int64)
     reachable = np.zeros(f, bool)
@@ -182,17 +212,7 @@ def detect_frontiers(
                 point_cells[k], reachable[k] = near[i], True
     if f:
         points = window.to_world(point_cells)
-    return FrontierSet(
-        cells=cells.astype(np.int64),
-        owner=owner.astype(np.int64),
-        sizes=sizes.astype(np.int64),
-        centroids=centroids,
-        points=points,
-        point_cells=point_cells,
-        reachable=reachable,
-        parents=np.full(f, -1, np.int64),
-        window=window,
-    )
+    return points, point_cells, reachable
 
 
 class FrontierTracker:
@@ -201,11 +221,28 @@ class FrontierTracker:
     Args:
       num_directions: D, as the graph's.
       clamp_to_view: clamp a new frontier's direction to within one bin of the agent's heading bin.
+      segments: parents per frontier *cell* instead of per frontier: a cell that was a frontier cell at
+        the previous update keeps its parent, a new one gets the current node and the direction bin of
+        its own bearing (clamped as above), and each frontier is split into *segments*, one per parent
+        among its cells, which `update` returns as the frontiers (each with its own centroid and
+        representative point). The boundary of the explored area is mostly one growing curve, so with
+        per-frontier parents nearly every frontier soon has the parent of the first update; segments
+        keep the node-direction from which each part of the boundary was first seen (what
+        score-weighted exploration reads).
+      config: the `FrontierConfig` of the representative points of segments (its ``max_snap``).
     """
 
-    def __init__(self, num_directions: int = 12, clamp_to_view: bool = True):
+    def __init__(
+        self,
+        num_directions: int = 12,
+        clamp_to_view: bool = True,
+        segments: bool = False,
+        config: FrontierConfig | None = None,
+    ):
         self.num_directions = int(num_directions)
         self.clamp_to_view = bool(clamp_to_view)
+        self.segments = bool(segments)
+        self.config = config or FrontierConfig()
         self.reset()
 
     def reset(self) -> None:
@@ -213,10 +250,17 @@ class FrontierTracker:
         self._keys = np.zeros(0, np.int64)
         self._parents = np.zeros(0, np.int64)
 
+    def _clamp(self, direction: np.ndarray, theta: int) -> np.ndarray:
+        d = self.num_directions
+        if not self.clamp_to_view:
+            return direction
+        offset = (direction - theta + d // 2) % d - d // 2
+        return (theta + np.clip(offset, -1, 1)) % d
+
     def update(
         self, frontiers: FrontierSet, node: int, agent_xy: np.ndarray, agent_yaw: float
     ) -> FrontierSet:
-        """`frontiers` with ``parents`` filled.
+        """`frontiers` with ``parents`` filled (split into segments with ``segments``).
 
         Args:
           frontiers: this step's `detect_frontiers` result.
@@ -225,12 +269,14 @@ class FrontierTracker:
         """
         d = self.num_directions
         keys = _keys(frontiers.window.to_global(frontiers.cells))
-        parents = np.full(len(frontiers), -1, np.int64)
         theta = heading_to_direction(float(agent_yaw), d)
         xy = np.asarray(agent_xy, np.float64)
         pos = np.searchsorted(self._keys, keys)
         pos = np.minimum(pos, max(len(self._keys) - 1, 0))
         matched = (self._keys[pos] == keys) if len(self._keys) else np.zeros(len(keys), bool)
+        if self.segments:
+            return self._update_cells(frontiers, keys, pos, matched, int(node), xy, theta)
+        parents = np.full(len(frontiers), -1, np.int64)
         for k in range(len(frontiers)):
             mine = frontiers.owner == k
             old = self._parents[pos[mine & matched]] if len(self._keys) else np.zeros(0, np.int64)
@@ -249,6 +295,58 @@ class FrontierTracker:
         self._parents = parents[frontiers.owner][order]
         return dataclasses.replace(frontiers, parents=parents)
 
+    def _update_cells(
+        self,
+        fs: FrontierSet,
+        keys: np.ndarray,
+        pos: np.ndarray,
+        matched: np.ndarray,
+        node: int,
+        xy: np.ndarray,
+        theta: int,
+    ) -> FrontierSet:
+        """The segments of `fs` (``segments`` mode): per-cell parents, one frontier per (frontier, parent)."""
+        d = self.num_directions
+        cell_parent = np.full(len(keys), -1, np.int64)
+        cell_parent[matched] = self._parents[pos[matched]]
+        new = ~matched
+        if new.any():
+            centres = fs.window.to_world(fs.cells[new])
+            bearing = np.arctan2(centres[:, 1] - xy[1], centres[:, 0] - xy[0])
+            cell_parent[new] = node * d + self._clamp(heading_to_direction(bearing, d), theta)
+        order = np.argsort(keys)
+        self._keys = keys[order]
+        self._parents = cell_parent[order]
+        if len(keys) == 0:
+            return fs
+        # Segments in the order (frontier, parent); cells sorted by segment.
+        stride = int(cell_parent.max()) + 1
+        seg_of, owner = np.unique(fs.owner * stride + cell_parent, return_inverse=True)
+        owner = owner.reshape(-1)
+        order = np.argsort(owner, kind="stable")
+        cells, owner = fs.cells[order], owner[order]
+        f = len(seg_of)
+        sizes = np.bincount(owner, minlength=f)
+        centres = fs.window.to_world(cells)
+        centroids = np.stack([np.bincount(owner, centres[:, j], minlength=f) for j in (0, 1)], -1)
+        centroids = centroids / sizes[:, None]
+        reach = fs.reach if fs.reach is not None else reachable_mask(fs.window, xy)
+        points, point_cells, reachable = _representative_points(
+            fs.window, cells, centres, centroids, sizes, reach, self.config
+        )
+        return FrontierSet(
+            cells=cells.astype(np.int64),
+            owner=owner.astype(np.int64),
+            sizes=sizes.astype(np.int64),
+            centroids=centroids,
+            points=points,
+            point_cells=point_cells,
+            reachable=reachable,
+            parents=(seg_of % stride).astype(np.int64),
+            window=fs.window,
+            reach=reach,
+        )
+
 
 def _keys(global_cells: np.ndarray) -> np.ndarray:
     return global_cells[:, 0].astype(np.int64) * _KEY + global_cells[:, 1].astype(np.int64)
@@ -263,14 +361,6 @@ def node_direction_representatives(frontiers: FrontierSet) -> dict[int, int]:
         centre = frontiers.points[idx].mean(axis=0)
         out[int(parent)] = int(idx[int(np.argmin(np.hypot(*(frontiers.points[idx] - centre).T)))])
     return out
-
-
-def frontier_mask(frontiers: FrontierSet, num_nodes: int, num_directions: int = 12) -> np.ndarray:
-    """bool ``(num_nodes, D)``: node-directions with a representative frontier (the GCN's mask M)."""
-    mask = np.zeros(num_nodes * num_directions, bool)
-    idx = np.fromiter(node_direction_representatives(frontiers), np.int64)
-    mask[idx[idx < len(mask)]] = True
-    return mask.reshape(num_nodes, num_directions)
 
 
 def geodesic_distances(
@@ -364,41 +454,6 @@ class NearestFrontier:
             radius *= 2
 
 
-class NodeDirectionScorer:
-    """Weighted frontier exploration: each node-direction's representative frontier gets its score.
-
-    Args:
-      scores: float ``(N, D)`` node-direction scores, or a callable returning them at scoring time (so
-        they follow a graph as it grows). Node-directions beyond the table, or NaN, score `default`.
-      default: score of a node-direction that has none yet.
-    Other frontiers (not their node-direction's representative, unreachable, or without a parent) get
-    ``-inf``.
-    """
-
-    def __init__(self, scores: np.ndarray | Callable[[], np.ndarray], default: float = 0.0):
-        self._scores = scores
-        self.default = float(default)
-
-    @classmethod
-    def from_graph(cls, graph: TopologicalGraph, slot: str, default: float = 0.0) -> NodeDirectionScorer:
-        """Scores read from component 0 of a graph slot (unfilled node-directions score `default`)."""
-
-        def table() -> np.ndarray:
-            values = graph.slot(slot)[..., 0].astype(np.float64)
-            return np.where(graph.filled(slot), values, np.nan)
-
-        return cls(table, default)
-
-    def __call__(self, frontiers: FrontierSet, agent_xy: np.ndarray) -> np.ndarray:
-        table = self._scores() if callable(self._scores) else self._scores
-        flat = np.asarray(table, np.float64).reshape(-1)
-        out = np.full(len(frontiers), -np.inf)
-        for parent, k in node_direction_representatives(frontiers).items():
-            value = flat[parent] if parent < len(flat) else np.nan
-            out[k] = self.default if np.isnan(value) else value
-        return out
-
-
 def select_frontier(scores: np.ndarray) -> int | None:
     """Index of the best score (the lowest index on a tie), or None when every score is ``-inf``."""
     scores = np.asarray(scores, np.float64)
@@ -413,10 +468,8 @@ __all__ = [
     "FrontierSet",
     "FrontierTracker",
     "NearestFrontier",
-    "NodeDirectionScorer",
     "detect_frontiers",
     "frontier_cells",
-    "frontier_mask",
     "geodesic_distances",
     "node_direction_representatives",
     "reachable_mask",

@@ -54,6 +54,9 @@ class HTPConfig:
         "representatives" (see the module docstring for why "all" is the default).
       frontier_switch_margin: the goal frontier changes only for one at least this much nearer (m of
         path), so that two frontiers about as near do not make the agent turn back and forth.
+      score_switch_margin: the same for score-weighted exploration (`weighting.WeightedFrontier`): the
+        goal changes only for a frontier whose node-direction scores at least this much more (F_E units,
+        0.05 = 0.25 m of the label's distance gain).
       revisit_when_explored: with no frontier left, go for the best-scored needed object (module doc).
       sweep_radius: with no frontier and nothing to revisit, go where no graph node lies within this many
         metres and look around there (None: never).
@@ -80,6 +83,7 @@ class HTPConfig:
     frontier_search_radius: float = 4.0
     frontier_every: int = 4
     frontier_switch_margin: float = 1.0
+    score_switch_margin: float = 0.05
     frontier_candidates: Literal["all", "representatives"] = "all"
     revisit_when_explored: bool = True
     sweep_radius: float | None = 3.0
@@ -112,8 +116,9 @@ class HTPConfig:
             raise ValueError(
                 f"frontier_candidates must be all or representatives, got {self.frontier_candidates!r}"
             )
-        if self.frontier_switch_margin < 0:
-            raise ValueError(f"frontier_switch_margin must be >= 0, got {self.frontier_switch_margin}")
+        for name in ("frontier_switch_margin", "score_switch_margin"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.failed_drop_radius < 0:
             raise ValueError(f"failed_drop_radius must be >= 0, got {self.failed_drop_radius}")
         if self.forward_step <= 0 or self.blacklist_radius < 0 or self.frontier_search_radius <= 0:
@@ -136,6 +141,9 @@ class HTPObservation:
       collided: the previous FORWARD was blocked.
       detections: float ``(10, 3)`` per object the pixels of its colour and their mean camera-frame
         forward and rightward offsets (m) (`DETECTION_COLUMNS`), or None (needed by `ColourObjectNav`).
+      exploration: float ``(3,)`` the current frame's exploration scores F_E for the right, middle and
+        left thirds of the view (`exploration.RANGE_NAMES`), or None (needed by HTP-CNN,
+        `weighting.FrameExplorationScores`).
     """
 
     depth: np.ndarray
@@ -145,6 +153,7 @@ class HTPObservation:
     closeness: np.ndarray
     collided: bool = False
     detections: np.ndarray | None = None
+    exploration: np.ndarray | None = None
 
 
 @dataclasses.dataclass(frozen=True)
