@@ -40,6 +40,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="HTP's F_O checkpoint folder (htp-* methods; default: the shipped one under checkpoints/)",
     )
+    parser.add_argument(
+        "--exploration",
+        default=None,
+        help="HTP-CNN's F_E checkpoint folder (htp-cnn* methods; default: the shipped one in checkpoints/)",
+    )
     src = parser.add_mutually_exclusive_group(required=True)
     src.add_argument("--episodes-file", default=None, help="a dataset file written by `longhot generate`")
     src.add_argument("--split", choices=sorted(SPLITS), help="sample episodes of this split on the fly")
@@ -113,7 +118,12 @@ def run(args: argparse.Namespace) -> int:
     from longhot_mjx.env.config import load_env_config
     from longhot_mjx.evaluation.evaluate import evaluate_episodes, format_table
     from longhot_mjx.evaluation.htp_video import evaluate_htp_with_videos
-    from longhot_mjx.evaluation.registry import check_flags, get_method, resolve_checkpoints
+    from longhot_mjx.evaluation.registry import (
+        check_flags,
+        get_method,
+        resolve_checkpoints,
+        resolve_exploration,
+    )
     from longhot_mjx.files import write_json_or_keep
     from longhot_mjx.training.checkpoint import read_checkpoint_info
     from longhot_mjx.training.run import latest_checkpoint
@@ -130,6 +140,7 @@ def run(args: argparse.Namespace) -> int:
         {
             "--checkpoint": args.checkpoint is not None,
             "--closeness": args.closeness is not None,
+            "--exploration": args.exploration is not None,
             "--processes": args.processes is not None,
             "--groups": args.groups is not None,
             "--early-termination": args.early_termination,
@@ -140,6 +151,7 @@ def run(args: argparse.Namespace) -> int:
         },
     )
     checkpoint, args.closeness = resolve_checkpoints(method, args.checkpoint, args.closeness)
+    args.exploration = resolve_exploration(method, args.exploration)
     if checkpoint is not None:
         checkpoint = str(latest_checkpoint(checkpoint))
         read_checkpoint_info(checkpoint, method.agent_kind)  # the right kind of checkpoint, before any work
@@ -154,6 +166,7 @@ def run(args: argparse.Namespace) -> int:
         evaluate = functools.partial(
             evaluate_htp_with_videos,
             closeness=args.closeness,
+            exploration=args.exploration,
             processes=0 if args.processes is None else args.processes,
             groups=2 if args.groups is None else args.groups,
         )
@@ -251,7 +264,12 @@ def _with_settings(doc: dict, args: argparse.Namespace, episodes, checkpoint: st
     if flat:  # the batches and their keys (HTP's keys are per episode; its records do not depend on B)
         settings["batch"] = args.batch
     settings["episodes_sha256"] = hashlib.sha256(listed.encode()).hexdigest()
-    for name, path in (("checkpoint", checkpoint), ("closeness", getattr(args, "closeness", None))):
+    paths = (
+        ("checkpoint", checkpoint),
+        ("closeness", getattr(args, "closeness", None)),
+        ("exploration", getattr(args, "exploration", None)),
+    )
+    for name, path in paths:
         if path is not None:
             settings[f"{name}_sha256"] = folder_digest(path)
     records = doc.pop("records")

@@ -7,15 +7,21 @@ Which variants exist, and their names, is the method registry's (`evaluation.reg
 from __future__ import annotations
 
 import dataclasses
+from typing import Literal
 
 
 @dataclasses.dataclass(frozen=True)
 class HTPMethod:
-    """An HTP variant: where its closeness and its object-nav actions come from."""
+    """An HTP variant: where its closeness, its object-nav actions and its exploration come from.
+
+    ``exploration``: ``nearest_frontier`` (the shortest path) or ``cnn`` (weighted frontier exploration by
+    the F_E CNN's scores, an F_E checkpoint given by --exploration).
+    """
 
     name: str
     oracle_closeness: bool
     colour_nav: bool
+    exploration: Literal["nearest_frontier", "cnn"] = "nearest_frontier"
 
     @property
     def needs_checkpoint(self) -> bool:
@@ -26,6 +32,11 @@ class HTPMethod:
     def needs_closeness(self) -> bool:
         """The F_O checkpoint (--closeness) is needed."""
         return not self.oracle_closeness
+
+    @property
+    def needs_exploration(self) -> bool:
+        """The F_E checkpoint (--exploration) is needed."""
+        return self.exploration == "cnn"
 
 
 __all__ = ["HTPMethod"]

@@ -11,6 +11,8 @@ world's next RGB-D once, and returns what the agents read (`HOST_KEYS`):
   closeness   float32 (B, 10)       the frame's closeness per object: F_O's prediction, or the oracle's label
   detections  float32 (B, 10, 3)    (with colour detections) pixels of each object's colour and their mean
                                     camera-frame forward / rightward offsets (m)
+  exploration float32 (B, 3)        (with an F_E network) the frame's exploration scores, right / middle /
+                                    left third of the view (`agents.htp.exploration`)
   executed    int32   (B,)          the action each world took this step
   done, step  bool / int32 (B,)     the episode has ended; steps taken
   metrics     {name: float32 (B,)}  the episode metrics of `evaluation.evaluate.RECORD_KEYS` so far
@@ -21,6 +23,10 @@ Sources of closeness (`StepSpec.closeness`): a `ClosenessConfig` means the F_O n
 one-episode view of the pool that holds the world's current object positions (a target dropped away from
 its start stands where it was dropped), with held and delivered targets and a held container hidden, so the
 agent sees exactly the frame that was labelled.
+
+Exploration scores (`StepSpec.exploration`): an `ExplorationConfig` means HTP-CNN's F_E network (its
+parameters in ``params["exploration"]``, `agents.htp.exploration.predict_exploration`) scores each world's
+current frame; None computes no scores.
 
 Object-nav (`StepSpec.nav`): with the object-nav network (``params["nav"]``), a world whose host action is
 `agent.DELEGATE` executes the network's action for its `nav_target` slot, computed from the world's current
@@ -54,6 +60,7 @@ from flax import struct
 
 from longhot_mjx.agents.htp.agent import DELEGATE
 from longhot_mjx.agents.htp.closeness import NUM_OUTPUTS, ClosenessConfig, predict
+from longhot_mjx.agents.htp.exploration import ExplorationConfig, predict_exploration
 from longhot_mjx.agents.networks import ActorCritic
 from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.objectnav import NUM_NAV_ACTIONS, NUM_TARGET_SLOTS
@@ -101,6 +108,7 @@ class StepSpec:
       nav: the object-nav network, or None (no checkpoint).
       greedy_nav: take the object-nav policy's most likely action instead of sampling it.
       detections: compute the colour detections.
+      exploration: the F_E network's config (HTP-CNN's exploration scores), or None (no scores).
     """
 
     env: EnvConfig
@@ -110,6 +118,7 @@ class StepSpec:
     nav: ActorCritic | None = None
     greedy_nav: bool = False
     detections: bool = False
+    exploration: ExplorationConfig | None = None
 
     @property
     def camera(self) -> CameraConfig:
@@ -199,6 +208,8 @@ def _observe(spec: StepSpec, pool: EpisodePool, params: dict[str, Any], worlds: 
         rgb, depth = jax.vmap(lambda w: render_frame(pool, w, spec))(worlds)
         closeness = predict(params["closeness"], rgb, depth, spec.closeness)
     out = {"closeness": closeness.astype(jnp.float32)}
+    if spec.exploration is not None:
+        out["exploration"] = predict_exploration(params["exploration"], rgb, depth, spec.exploration)
     if spec.detections:
         out["detections"] = jax.vmap(lambda r, d: colour_detections(r, d, spec.camera))(rgb, depth)
     return rgb, depth, out

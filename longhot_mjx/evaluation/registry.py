@@ -34,7 +34,7 @@ FAMILY_FLAGS: dict[str, frozenset[str]] = {
     "objectnav": frozenset(),
 }
 #: Every optional flag some method refuses (the checks of `check_flags`).
-OPTIONAL_FLAGS = frozenset().union(*FAMILY_FLAGS.values(), {"--checkpoint", "--closeness"})
+OPTIONAL_FLAGS = frozenset().union(*FAMILY_FLAGS.values(), {"--checkpoint", "--closeness", "--exploration"})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,8 +48,9 @@ class Method:
       description: one line for ``--help`` and the README.
       agent_kind: the `agents.kinds` kind of its ``--checkpoint`` (None: it takes none).
       needs_closeness: it reads an F_O checkpoint (``--closeness``).
-      default_checkpoint, default_closeness: the shipped checkpoints it uses when the flag is not given,
-        as folder names under the repository's ``checkpoints/``.
+      needs_exploration: it reads an F_E checkpoint (``--exploration``, HTP-CNN's exploration scores).
+      default_checkpoint, default_closeness, default_exploration: the shipped checkpoints it uses when the
+        flag is not given, as folder names under the repository's ``checkpoints/``.
       build: a function returning the family's object: for ``flat`` a policy factory
         ``(pool, env_config, checkpoint) -> evaluation.methods.Policy``; for ``htp`` its
         `evaluation.htp_methods.HTPMethod`; unused for ``objectnav``.
@@ -60,8 +61,10 @@ class Method:
     description: str
     agent_kind: str | None = None
     needs_closeness: bool = False
+    needs_exploration: bool = False
     default_checkpoint: str | None = None
     default_closeness: str | None = None
+    default_exploration: str | None = None
     build: Callable[[], Any] | None = None
 
     def __post_init__(self) -> None:
@@ -78,6 +81,8 @@ class Method:
         own = {"--checkpoint"} if self.needs_checkpoint else set()
         if self.needs_closeness:
             own.add("--closeness")
+        if self.needs_exploration:
+            own.add("--exploration")
         return FAMILY_FLAGS[self.family] | own
 
 
@@ -140,6 +145,17 @@ def resolve_checkpoints(method: Method, checkpoint: str | None, closeness: str |
     return checkpoint, closeness
 
 
+def resolve_exploration(method: Method, exploration: str | None) -> str | None:
+    """The F_E checkpoint of `method`: the flag if given, else its shipped default (None: it takes none)."""
+    if not method.needs_exploration:
+        return None
+    if exploration is None:
+        if method.default_exploration is None:
+            raise ConfigError(f"method {method.name!r} needs an F_E checkpoint (--exploration PATH)")
+        exploration = str(shipped_checkpoint(method.default_exploration))
+    return exploration
+
+
 def make_policy(name: str, pool: Any, config: Any, checkpoint: str | None = None) -> Any:
     """The `evaluation.methods.Policy` of the registered flat method `name` for episodes `pool` (an
     `env.pool.EpisodePool`) and env config `config`, loading `checkpoint` if it is a learned one."""
@@ -178,11 +194,14 @@ def _scripted() -> Any:
     return scripted_policy
 
 
-def _htp(name: str, oracle_closeness: bool, colour_nav: bool) -> Callable[[], Any]:
+def _htp(name: str, oracle_closeness: bool, colour_nav: bool, cnn: bool = False) -> Callable[[], Any]:
     def build() -> Any:
         from longhot_mjx.evaluation.htp_methods import HTPMethod
 
-        return HTPMethod(name, oracle_closeness=oracle_closeness, colour_nav=colour_nav)
+        exploration = "cnn" if cnn else "nearest_frontier"
+        return HTPMethod(
+            name, oracle_closeness=oracle_closeness, colour_nav=colour_nav, exploration=exploration
+        )
 
     return build
 
@@ -228,6 +247,29 @@ for _suffix, _oracle, _colour, _what in (
             build=_htp(f"htp-nearest-frontier{_suffix}", _oracle, _colour),
         )
     )
+for _suffix, _oracle, _colour, _what in (
+    ("", False, False, "HTP-CNN: weighted frontier exploration by F_E (CNN), F_O and the PPO object-nav"),
+    (
+        "-oracle-closeness-colour-nav",
+        True,
+        True,
+        "HTP-CNN with F_O's ground-truth labels and colour object-nav",
+    ),
+):
+    register_method(
+        Method(
+            f"htp-cnn{_suffix}",
+            "htp",
+            _what,
+            agent_kind=None if _colour else "objectnav",
+            needs_closeness=not _oracle,
+            needs_exploration=True,
+            default_checkpoint=None if _colour else "objectnav",
+            default_closeness=None if _oracle else "closeness_cpu",
+            default_exploration="exploration_cpu",
+            build=_htp(f"htp-cnn{_suffix}", _oracle, _colour, cnn=True),
+        )
+    )
 register_method(
     Method(
         "objectnav",
@@ -249,5 +291,6 @@ __all__ = [
     "make_policy",
     "register_method",
     "resolve_checkpoints",
+    "resolve_exploration",
     "shipped_checkpoint",
 ]
