@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 import functools
-import shlex
 from pathlib import Path
 
 from longhot_mjx.commands.common import seed as _seed
 from longhot_mjx.commands.generate import _non_negative, _num_objects, _positive
+from longhot_mjx.commands.settings import with_settings
 from longhot_mjx.scenes.levels import level_names
 from longhot_mjx.scenes.splits import SPLITS
 
@@ -27,7 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         required=True,
         choices=sorted(METHODS),
         help="method to evaluate (the registry of `longhot_mjx.evaluation.registry`; objectnav: HTP's "
-        "object-nav policy on its own task, one navigation per object of each episode)",
+        "object-nav policy on its own task, one navigation per object of each episode; *-multion: on "
+        "MultiON m-ON episodes)",
     )
     parser.add_argument(
         "--checkpoint",
@@ -51,7 +52,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--level", choices=level_names(), default="default", help="task level (with --split)")
     parser.add_argument("--episodes", type=_positive, default=100, help="number of episodes (with --split)")
     parser.add_argument(
-        "--objects", type=_num_objects, default=4, help="targets per episode K (with --split)"
+        "--objects",
+        type=_num_objects,
+        default=None,
+        help="targets per episode K (with --split; default 4, MultiON methods 3)",
     )
     parser.add_argument(
         "--seed", type=_seed, default=0, help="episode seed (with --split) and policy seed (0..2^32-1)"
@@ -134,6 +138,13 @@ def run(args: argparse.Namespace) -> int:
     check_metrics_file(out)
     if args.video:
         check_out(Path(args.out) / "videos")
+    from longhot_mjx.commands.evaluate_multion import is_multion_method, refuse_multion_file, run_multion
+
+    if is_multion_method(args.method):
+        return run_multion(args, out)
+    refuse_multion_file(args)
+    if args.objects is None:
+        args.objects = 4
     method = get_method(args.method)
     check_flags(
         method,
@@ -188,7 +199,7 @@ def run(args: argparse.Namespace) -> int:
         pool_episodes=args.pool_episodes,
         episode_range=args.range,
     )
-    doc = _with_settings(doc, args, episodes, checkpoint, flat=method.family == "flat")
+    doc = with_settings(doc, args, episodes, checkpoint, flat=method.family == "flat")
     write_json_or_keep(out, doc)
     print(format_table([doc]))
     print(f"\n{doc['episodes']} episodes in {doc['seconds']:.1f} s on {doc['device']}; wrote {out}")
@@ -251,35 +262,6 @@ def _check_against_checkpoint(args: argparse.Namespace, config, checkpoint: str,
             )
 
 
-def _with_settings(doc: dict, args: argparse.Namespace, episodes, checkpoint: str | None, flat: bool) -> dict:
-    """`doc` with ``settings`` (what else changes its records: the seed, a flat method's batch, and
-    digests of the episodes and checkpoints) before its records, and the command line."""
-    import hashlib
-    import json
-
-    from longhot_mjx.files import folder_digest
-
-    listed = json.dumps([ep.to_dict() for ep in episodes], sort_keys=True, separators=(",", ":"))
-    settings: dict = {"seed": args.seed}
-    if flat:  # the batches and their keys (HTP's keys are per episode; its records do not depend on B)
-        settings["batch"] = args.batch
-    settings["episodes_sha256"] = hashlib.sha256(listed.encode()).hexdigest()
-    paths = (
-        ("checkpoint", checkpoint),
-        ("closeness", getattr(args, "closeness", None)),
-        ("exploration", getattr(args, "exploration", None)),
-    )
-    for name, path in paths:
-        if path is not None:
-            settings[f"{name}_sha256"] = folder_digest(path)
-    records = doc.pop("records")
-    return {**doc, "settings": settings, "records": records, "command": _command(args)}
-
-
-def _command(args: argparse.Namespace) -> str:
-    return shlex.join(["longhot", *getattr(args, "_argv", [])])
-
-
 def _run_objectnav(args: argparse.Namespace, out: Path, checkpoint: str) -> int:
     """`--method objectnav`: the object-nav checkpoint on every object of the episodes, in its own task."""
     from longhot_mjx.evaluation.objectnav import evaluate_objectnav_episodes, format_objectnav_table
@@ -294,7 +276,7 @@ def _run_objectnav(args: argparse.Namespace, out: Path, checkpoint: str) -> int:
         workers=args.workers,
         source=source,
     )
-    doc = _with_settings(doc, args, episodes, checkpoint, flat=True)
+    doc = with_settings(doc, args, episodes, checkpoint, flat=True)
     write_json_or_keep(out, doc)
     print(format_objectnav_table(doc))
     n, e = doc["tasks"], doc["episodes"]
