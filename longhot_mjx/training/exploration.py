@@ -352,6 +352,8 @@ def run(
 
     out = Path(out)
     t_start = time.perf_counter()
+    # The code that runs is the checkout's now: a commit made while it trains must not be credited.
+    commit = provenance.commit()
     print(f"device: {provenance.device()}", flush=True)
     train_pool, val_pool = build_pools(config)
     print(
@@ -392,7 +394,7 @@ def run(
         "checkpoint": "checkpoint",
         "config": to_dict(config),
         "provenance": {
-            "commit": provenance.commit(),
+            "commit": commit,
             "device": provenance.device(),
             "command": list(command),
             "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
