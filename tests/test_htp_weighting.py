@@ -115,6 +115,10 @@ def test_weighted_scorer_takes_the_best_node_direction_and_breaks_ties_by_distan
     graph.write(EXPLORATION_SLOT, 0.3, 0, 4)
     scores = scorer(fs, np.zeros(2))
     assert int(np.argmax(scores)) == 1  # 2, 3 and 4 tie at 0.3: the nearest frontier (1, 1)
+    graph.write(EXPLORATION_SLOT, 0.6, 0, 4)
+    local = WeightedFrontier(FrameExplorationScores(), graph, distance_weight=0.1)
+    # 0.6 - 0.1 * 5.39 m at (2, 5) against 0.3 - 0.1 * 1.41 m at (1, 1): the distance outweighs the score.
+    assert int(np.argmax(local(fs, np.zeros(2)))) == 1
 
 
 def blank(agent: HTPAgent, exploration) -> HTPObservation:
@@ -146,3 +150,18 @@ def test_agent_goes_to_the_frontier_of_the_best_scored_third(scores, side):
     nearest = HTPAgent(HTPConfig())
     nearest.reset([3, 5])
     assert len(nearest.step(blank(nearest, scores)).info["frontiers"]) == 1
+
+
+@pytest.mark.parametrize("commit", [True, False])
+def test_the_goal_frontier_is_kept_while_new_views_rescore_the_others(commit):
+    agent = HTPAgent(HTPConfig(weighted_commit=commit), exploration=FrameExplorationScores())
+    agent.reset([3, 5])
+    agent.step(blank(agent, (0.9, 0.1, 0.1)))  # the right third's frontier becomes the goal
+    first = agent.explore_state.frontier_goal.copy()
+    assert math.atan2(first[1], first[0]) < 0
+    for _ in range(HTPConfig().frontier_every):  # views now score the left third best; then a rescoring
+        agent.step(blank(agent, (0.1, 0.1, 0.9)))
+    goal = agent.explore_state.frontier_goal
+    # Committed, the goal stays until reached, unreachable or explored; else the rescoring moves it left.
+    assert np.array_equal(goal, first) == commit
+    assert commit or math.atan2(goal[1], goal[0]) > math.radians(15)

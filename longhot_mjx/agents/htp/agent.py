@@ -122,7 +122,7 @@ class HTPAgent:
         if exploration is None:
             scorer: FrontierScorer = NearestFrontier(cfg.frontier_search_radius)
         else:
-            scorer = WeightedFrontier(exploration, self.graph)
+            scorer = WeightedFrontier(exploration, self.graph, distance_weight=cfg.score_distance_weight)
         self.explorer = Explorer(
             cfg,
             self.map,
@@ -133,6 +133,7 @@ class HTPAgent:
             scorer,
             self.drive_to,
             cfg.score_switch_margin if weighted else cfg.frontier_switch_margin,
+            commit=weighted and cfg.weighted_commit,
         )
         self.target_colours = np.zeros(0, np.int64)
         self.tasks = TaskState()

@@ -97,6 +97,9 @@ class Explorer:
       drive_to: the agent's A* drive to a point (the sweep uses it).
       switch_margin: the goal frontier changes only for one scoring at least this much more (None: the
         config's ``frontier_switch_margin``, in the metres of `frontiers.NearestFrontier`'s scores).
+      commit: keep the goal frontier until it is reached and looked around, found unreachable, or no
+        longer borders unknown space (frontiers are still detected and scored every ``frontier_every``
+        steps, for pictures and parents); else it may change at every scoring.
     """
 
     def __init__(
@@ -110,9 +113,11 @@ class Explorer:
         scorer: FrontierScorer,
         drive_to: DriveTo,
         switch_margin: float | None = None,
+        commit: bool = False,
     ):
         self.config = config
         self.switch_margin = config.frontier_switch_margin if switch_margin is None else float(switch_margin)
+        self.commit = bool(commit)
         self.map = explored
         self.nav_map = nav_map
         self.graph = graph
@@ -143,6 +148,12 @@ class Explorer:
             window = self.nav_map.window(cfg.controller.window_margin)
             fs = self.tracker.update(detect_frontiers(window, xy, cfg.frontier), node, xy, yaw)
             scores = self._frontier_scores(fs, xy)
+            if self.commit and st.frontier_goal is not None and self._near_unknown(st.frontier_goal):
+                # Committed: the goal stays while it borders unknown space; the scores are for pictures.
+                d = np.hypot(*(fs.points - st.frontier_goal).T)
+                near = len(fs) > 0 and d.min() <= cfg.blacklist_radius
+                st.frontiers = (fs.points, scores, int(np.argmin(d)) if near else None)
+                return self._drive(obs, pose, node, info)
             choice = select_frontier(scores)
             if choice is not None and st.frontier_goal is not None:  # keep the goal unless clearly beaten
                 d = np.hypot(*(fs.points - st.frontier_goal).T)
@@ -159,6 +170,11 @@ class Explorer:
             if st.frontier_goal is None or np.hypot(*(point - st.frontier_goal)) > cfg.blacklist_radius:
                 st.frontier_goal = point
                 st.look_around = 0
+        return self._drive(obs, pose, node, info)
+
+    def _drive(self, obs: HTPObservation, pose: np.ndarray, node: int, info: dict[str, Any]) -> int | None:
+        """The A* step towards the goal frontier; at a reached one, look around, then give it up."""
+        cfg, st = self.config, self.state
         points, scores, choice = st.frontiers
         info.update(frontiers=points, frontier_scores=scores, frontier_choice=choice)
         assert st.frontier_goal is not None

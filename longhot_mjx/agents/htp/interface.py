@@ -54,9 +54,15 @@ class HTPConfig:
         "representatives" (see the module docstring for why "all" is the default).
       frontier_switch_margin: the goal frontier changes only for one at least this much nearer (m of
         path), so that two frontiers about as near do not make the agent turn back and forth.
-      score_switch_margin: the same for score-weighted exploration (`weighting.WeightedFrontier`): the
-        goal changes only for a frontier whose node-direction scores at least this much more (F_E units,
-        0.05 = 0.25 m of the label's distance gain).
+      weighted_commit: score-weighted exploration (`weighting.WeightedFrontier`) keeps its goal frontier
+        until it is reached and looked around, found unreachable, or no longer borders unknown space. Every
+        view rewrites the scores of the node-directions around the heading, so a goal re-chosen at every
+        scoring flips between frontiers on either side as the agent turns towards one (measured: the agent
+        turned left and right on the spot for whole episodes).
+      score_distance_weight: score-weighted exploration subtracts this much score per metre of straight-line
+        distance from the agent to the frontier (0: the paper's rule, the highest score wherever it is).
+      score_switch_margin: without ``weighted_commit``, the goal changes only for a frontier whose
+        node-direction scores at least this much more (F_E units, 0.05 = 0.25 m of the label's gain).
       revisit_when_explored: with no frontier left, go for the best-scored needed object (module doc).
       sweep_radius: with no frontier and nothing to revisit, go where no graph node lies within this many
         metres and look around there (None: never).
@@ -83,6 +89,8 @@ class HTPConfig:
     frontier_search_radius: float = 4.0
     frontier_every: int = 4
     frontier_switch_margin: float = 1.0
+    weighted_commit: bool = True
+    score_distance_weight: float = 0.0
     score_switch_margin: float = 0.05
     frontier_candidates: Literal["all", "representatives"] = "all"
     revisit_when_explored: bool = True
@@ -116,7 +124,7 @@ class HTPConfig:
             raise ValueError(
                 f"frontier_candidates must be all or representatives, got {self.frontier_candidates!r}"
             )
-        for name in ("frontier_switch_margin", "score_switch_margin"):
+        for name in ("frontier_switch_margin", "score_switch_margin", "score_distance_weight"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.failed_drop_radius < 0:

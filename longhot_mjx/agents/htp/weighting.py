@@ -130,21 +130,28 @@ class WeightedFrontier:
     """The explore module's `frontiers.FrontierScorer` over an exploration-score source.
 
     Each node-direction's representative frontier scores its node-direction's score (`default` where none
-    is stored), minus `TIE_BREAK` per metre of Euclidean distance from the agent (equal scores go to the
-    nearest frontier); every other frontier ``-inf``.
+    is stored), minus `distance_weight` (at least `TIE_BREAK`: equal scores go to the nearest frontier)
+    per metre of Euclidean distance from the agent; every other frontier ``-inf``.
     """
 
-    def __init__(self, source: ExplorationScores, graph: TopologicalGraph, default: float = 0.0):
+    def __init__(
+        self,
+        source: ExplorationScores,
+        graph: TopologicalGraph,
+        default: float = 0.0,
+        distance_weight: float = 0.0,
+    ):
         self.source = source
         self.graph = graph
         self.default = float(default)
+        self.distance_weight = max(float(distance_weight), TIE_BREAK)
 
     def __call__(self, frontiers: FrontierSet, agent_xy: np.ndarray) -> np.ndarray:
         table = self.source.table(self.graph, frontiers)
         scores = NodeDirectionScorer(table, self.default)(frontiers, agent_xy)
         if len(frontiers):
             dist = np.hypot(*(frontiers.points - np.asarray(agent_xy, np.float64)).T)
-            scores = np.where(np.isfinite(scores), scores - TIE_BREAK * dist, scores)
+            scores = np.where(np.isfinite(scores), scores - self.distance_weight * dist, scores)
         return scores
 
 
