@@ -160,7 +160,7 @@ def test_pooling_episodes_in_chunks_changes_no_record(tmp_path, monkeypatch):
     from longhot_mjx.training.checkpoint import save_checkpoint
     from longhot_mjx.training.ppo import TrainConfig
 
-    monkeypatch.setattr(htp, "make_agent", lambda config, colour_nav: AlwaysDelegate())
+    monkeypatch.setattr(htp, "make_agent", lambda config, colour_nav, cnn=False: AlwaysDelegate())
     net = NetworkConfig(hidden_size=8, visual_features=8, state_features=8, action_embedding=8)
     train = TrainConfig(agent="objectnav", network=net, num_envs=4, num_steps=8, total_env_steps=320)
     params = random_params("objectnav", net, ObjectNavConfig(), seed=2)

@@ -9,11 +9,15 @@ Host-only. Methods (the registry's ``htp`` family, `evaluation.registry`), by th
   htp-nearest-frontier-colour-nav                   F_O checkpoint, object-nav without a checkpoint
                                                     (`agent.ColourObjectNav`: colour detection + A*)
   htp-nearest-frontier-oracle-closeness-colour-nav  neither checkpoint
+  htp-cnn                                           as htp-nearest-frontier, and weighted frontier
+                                                    exploration by F_E's scores (--exploration)
+  htp-cnn-oracle-closeness-colour-nav               F_E only
 
 Every method's step also computes the colour detections of `evaluation.htp_step`: the colour object-nav
 steers by them, and every agent uses them to keep the task's objects passable on its planning map
-(`agent.PassableObjectsMap`). The metrics document gets an ``"htp"`` block: where closeness and
-object-nav came from, the `HTPConfig`, the agent steps and their rate, B, groups and processes.
+(`agent.PassableObjectsMap`). The metrics document gets an ``"htp"`` block: where closeness, object-nav
+and (HTP-CNN) the exploration scores came from, the `HTPConfig`, the agent steps and their rate, B, groups
+and processes.
 
 The loop (`evaluate_htp_pool`, `_run`): the B slots run episodes of the pool in order; a slot whose episode
 ended records it and starts the next episode in its next device call (continuous batching), a slot with no
@@ -52,6 +56,7 @@ from longhot_mjx.agents.htp.agent import (
     HTPObservation,
 )
 from longhot_mjx.agents.htp.astar import ControllerConfig
+from longhot_mjx.agents.htp.weighting import FrameExplorationScores
 from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.pool import EpisodePool, build_pool
 from longhot_mjx.errors import CheckpointError, ConfigError
@@ -78,6 +83,7 @@ def make_setup(
     checkpoint: str | None = None,
     closeness: str | None = None,
     greedy_nav: bool = False,
+    exploration: str | None = None,
 ) -> HTPSetup:
     """Load the checkpoints of HTP method `name` and check them against the task `config`.
 
@@ -125,12 +131,26 @@ def make_setup(
         if checkpoint is not None:
             raise ConfigError(f"method {name!r} uses the colour object-nav and takes no --checkpoint")
         prov["object_nav"] = "colour detection + A* (no checkpoint)"
+    exploration_config = None
+    if method.needs_exploration:
+        if exploration is None:
+            raise CheckpointError(f"method {name!r} needs an F_E checkpoint folder (--exploration PATH)")
+        from longhot_mjx.agents.htp.exploration import load_exploration
+
+        fe = load_exploration(exploration)
+        _check_images("F_E checkpoint " + str(exploration), fe.config.resolution, fe.config.max_depth, config)
+        exploration_config = fe.config
+        params["exploration"] = fe.params
+        prov["exploration"] = {"checkpoint": str(exploration), "step": fe.step}
+    elif exploration is not None:
+        raise ConfigError(f"method {name!r} explores by the nearest frontier and takes no --exploration")
     spec = StepSpec(
         env=config,
         closeness=closeness_config,
         nav=nav,
         greedy_nav=greedy_nav,
         detections=True,  # the colour object-nav, and the objects the planner treats as passable
+        exploration=exploration_config,
     )
     return HTPSetup(method, spec, params, prov)
 
@@ -157,6 +177,7 @@ def _check_images(what: str, resolution: int, max_depth: float, config: EnvConfi
 def host_observation(out: dict[str, np.ndarray], j: int) -> HTPObservation:
     """The `HTPObservation` of row `j` of a batch step's host outputs (`evaluation.htp_step.HOST_KEYS`)."""
     det = out.get("detections")
+    fe = out.get("exploration")
     return HTPObservation(
         depth=out["depth"][j],
         odometry=out["odometry"][j],
@@ -165,10 +186,11 @@ def host_observation(out: dict[str, np.ndarray], j: int) -> HTPObservation:
         closeness=out["closeness"][j],
         collided=bool(out["collided"][j]),
         detections=None if det is None else det[j],
+        exploration=None if fe is None else fe[j],
     )
 
 
-_OBS_KEYS = ("depth", "odometry", "hand", "goal_state", "closeness", "collided", "detections")
+_OBS_KEYS = ("depth", "odometry", "hand", "goal_state", "closeness", "collided", "detections", "exploration")
 #: Seconds between liveness checks of the agent processes while waiting for their decisions.
 _POLL_SECONDS = 1.0
 
@@ -176,9 +198,11 @@ Decisions = list[tuple[int, int, bool]]  # (action, nav_target, nav_reset) per s
 _ROW = {name: i for i, name in enumerate(CONTROL_ROWS)}  # row of each per-world input of `step_controls`
 
 
-def make_agent(htp_config: HTPConfig, colour_nav: bool) -> HTPAgent:
-    """One world's `HTPAgent`: colour object-nav, or delegation to the batch step's object-nav policy."""
-    return HTPAgent(htp_config, ColourObjectNav(htp_config.min_detection_pixels) if colour_nav else None)
+def make_agent(htp_config: HTPConfig, colour_nav: bool, cnn: bool = False) -> HTPAgent:
+    """One world's `HTPAgent`: colour object-nav, or delegation to the batch step's object-nav policy;
+    with `cnn`, weighted frontier exploration by the frames' F_E scores (HTP-CNN)."""
+    nav = ColourObjectNav(htp_config.min_detection_pixels) if colour_nav else None
+    return HTPAgent(htp_config, nav, FrameExplorationScores() if cnn else None)
 
 
 def _step_agents(agents: dict[int, HTPAgent], slots: Sequence[int], obs: dict[str, np.ndarray]) -> Decisions:
@@ -193,8 +217,8 @@ class _Agents:
     """The agents of some slots in this process. `submit` queues a job (slots and their observations),
     `run_one` steps the oldest queued job and returns its slots and decisions."""
 
-    def __init__(self, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool):
-        self.agents = {int(s): make_agent(htp_config, colour_nav) for s in slots}
+    def __init__(self, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool, cnn: bool = False):
+        self.agents = {int(s): make_agent(htp_config, colour_nav, cnn) for s in slots}
         self._jobs: deque[tuple[np.ndarray, dict[str, np.ndarray]]] = deque()
 
     def reset(self, slot: int, colours: np.ndarray) -> None:
@@ -212,7 +236,9 @@ class _Agents:
         return slots, _step_agents(self.agents, slots, obs)
 
 
-def _agent_process(inbox, outbox, worker: int, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool):
+def _agent_process(
+    inbox, outbox, worker: int, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool, cnn: bool
+):
     """A worker process holding the agents of `slots` (see `_ProcessAgents`): steps each job of `inbox`
     and puts ``("ok", worker, (slots, decisions), busy seconds)`` on `outbox`."""
     import traceback
@@ -220,7 +246,7 @@ def _agent_process(inbox, outbox, worker: int, slots: Sequence[int], htp_config:
     # One thread each: the agent processes already fill the cores, and OpenCV's pool of one thread per
     # core in every one of them would contend for the cores on the map operations.
     cv2.setNumThreads(1)
-    agents = _Agents(slots, htp_config, colour_nav)
+    agents = _Agents(slots, htp_config, colour_nav, cnn)
     outbox.put(("ready", worker, None, 0.0))
     while True:
         msg = inbox.get()
@@ -243,12 +269,19 @@ class _ProcessAgents:
     queue shared by all workers (`_Workers.get`)."""
 
     def __init__(
-        self, ctx, outbox, worker: int, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool
+        self,
+        ctx,
+        outbox,
+        worker: int,
+        slots: Sequence[int],
+        htp_config: HTPConfig,
+        colour_nav: bool,
+        cnn: bool = False,
     ):
         self._inbox = ctx.Queue()
         self._proc = ctx.Process(
             target=_agent_process,
-            args=(self._inbox, outbox, worker, list(map(int, slots)), htp_config, colour_nav),
+            args=(self._inbox, outbox, worker, list(map(int, slots)), htp_config, colour_nav, cnn),
             daemon=True,
         )
         self._proc.start()
@@ -300,7 +333,9 @@ def _single_threaded_children():
 class _Workers:
     """The agent processes and their shared queue of decisions."""
 
-    def __init__(self, slot_sets: Sequence[Sequence[int]], htp_config: HTPConfig, colour_nav: bool):
+    def __init__(
+        self, slot_sets: Sequence[Sequence[int]], htp_config: HTPConfig, colour_nav: bool, cnn: bool = False
+    ):
         import multiprocessing
 
         ctx = multiprocessing.get_context("spawn")
@@ -309,7 +344,9 @@ class _Workers:
         try:
             with _single_threaded_children():
                 for w, slots in enumerate(slot_sets):
-                    self.procs.append(_ProcessAgents(ctx, self._outbox, w, slots, htp_config, colour_nav))
+                    self.procs.append(
+                        _ProcessAgents(ctx, self._outbox, w, slots, htp_config, colour_nav, cnn)
+                    )
             for _ in self.procs:
                 status, _, _, _ = self._get(timeout=None)
                 if status != "ready":
@@ -378,6 +415,7 @@ def evaluate_htp_pool(
     *,
     checkpoint: str | None = None,
     closeness: str | None = None,
+    exploration: str | None = None,
     batch_size: int = 16,
     seed: int = 0,
     groups: int = 2,
@@ -408,9 +446,9 @@ def evaluate_htp_pool(
         raise ConfigError(f"batch_size and groups must be >= 1, got {batch_size} and {groups}")
     if processes < 0:
         raise ConfigError(f"processes must be >= 0, got {processes}")
-    setup = setup or make_setup(method, config, checkpoint, closeness)
+    setup = setup or make_setup(method, config, checkpoint, closeness, exploration=exploration)
     htp_config = htp_config or htp_config_for(config)
-    colour_nav = setup.method.colour_nav
+    colour_nav, cnn = setup.method.colour_nav, setup.method.needs_exploration
     b = min(batch_size, pool.size)
     stats = stats if stats is not None else RunStats()
     if processes == 0:
@@ -418,7 +456,7 @@ def evaluate_htp_pool(
             pool,
             setup.spec,
             setup.params,
-            _Agents(range(b), htp_config, colour_nav),
+            _Agents(range(b), htp_config, colour_nav, cnn),
             None,
             b,
             groups,
@@ -427,7 +465,7 @@ def evaluate_htp_pool(
             index_offset,
         )
     p = min(processes, b)
-    workers = _Workers([range(w, b, p) for w in range(p)], htp_config, colour_nav)
+    workers = _Workers([range(w, b, p) for w in range(p)], htp_config, colour_nav, cnn)
     try:
         return _run(pool, setup.spec, setup.params, None, workers, b, groups, seed, stats, index_offset)
     finally:
@@ -600,6 +638,7 @@ def evaluate_htp_episodes(
     *,
     checkpoint: str | None = None,
     closeness: str | None = None,
+    exploration: str | None = None,
     batch_size: int = 16,
     seed: int = 0,
     workers: int = 1,
@@ -621,7 +660,7 @@ def evaluate_htp_episodes(
     if videos:
         raise ConfigError("episode videos (--video) are not available for HTP methods yet")
     first, last = check_range(len(episodes), episode_range)
-    setup = make_setup(method, config, checkpoint, closeness)
+    setup = make_setup(method, config, checkpoint, closeness, exploration=exploration)
     htp_config = htp_config or htp_config_for(config)
     t0 = time.perf_counter()
     stats = RunStats()

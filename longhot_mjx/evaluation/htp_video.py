@@ -235,6 +235,7 @@ def run_htp_episode(
     *,
     checkpoint: str | None = None,
     closeness: str | None = None,
+    exploration: str | None = None,
     setup: HTPSetup | None = None,
     htp_config: HTPConfig | None = None,
     seed: int = 0,
@@ -267,11 +268,11 @@ def run_htp_episode(
         )
     if still_every < 0:
         raise ConfigError(f"still_every must be >= 0, got {still_every}")
-    setup = setup or make_setup(method, config, checkpoint, closeness)
+    setup = setup or make_setup(method, config, checkpoint, closeness, exploration=exploration)
     htp_config = htp_config or htp_config_for(config)
     spec, params = setup.spec, setup.params
     e = index if evaluation_index is None else int(evaluation_index)
-    agent = make_agent(htp_config, setup.method.colour_nav)
+    agent = make_agent(htp_config, setup.method.colour_nav, setup.method.needs_exploration)
     agent.reset(np.asarray(pool.target_color)[index])
     recorder = None
     if out_dir is not None:
@@ -370,6 +371,7 @@ def evaluate_htp_with_videos(
     *,
     checkpoint: str | None = None,
     closeness: str | None = None,
+    exploration: str | None = None,
     batch_size: int = 16,
     seed: int = 0,
     workers: int = 1,
@@ -395,6 +397,7 @@ def evaluate_htp_with_videos(
         config,
         checkpoint=checkpoint,
         closeness=closeness,
+        exploration=exploration,
         batch_size=batch_size,
         seed=seed,
         workers=workers,
@@ -408,7 +411,7 @@ def evaluate_htp_with_videos(
     if not videos:
         return doc
     assert video_dir is not None
-    setup = make_setup(method, config, checkpoint, closeness)
+    setup = make_setup(method, config, checkpoint, closeness, exploration=exploration)
     pool = build_pool(list(episodes[:videos]), workers=workers)
     entries = []
     for i in range(videos):

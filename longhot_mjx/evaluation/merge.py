@@ -24,7 +24,7 @@ from longhot_mjx.errors import ConfigError
 #: Keys that every part must share (besides the episode source without its range).
 SHARED = ("method", "checkpoint", "env_config", "commit", "settings")
 #: Keys of a part's ``"htp"`` section that every part must share.
-HTP_SHARED = ("closeness", "object_nav", "config")
+HTP_SHARED = ("closeness", "object_nav", "exploration", "config")
 #: Number fields of every record (the metrics, the path length and steps, G_ref).
 RECORD_NUMBERS = (*METRIC_NAMES, "g_pl", "steps", "g_ref")
 
