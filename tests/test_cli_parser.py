@@ -51,6 +51,15 @@ def test_registry_checks_flags_and_resolves_shipped_checkpoints(tmp_path):
     assert ck.endswith("checkpoints/objectnav") and fo.endswith("checkpoints/closeness_cpu")
     assert registry.resolve_checkpoints(nomap, str(tmp_path), None) == (str(tmp_path), None)
     assert registry.resolve_checkpoints(scripted, None, None) == (None, None)
+    # HTP-CNN alone takes --exploration, by default the shipped F_E.
+    cnn = registry.get_method("htp-cnn")
+    registry.check_flags(cnn, {"--exploration": True, "--closeness": True, "--checkpoint": True})
+    for other in ("htp-nearest-frontier", "nomap"):
+        with pytest.raises(ConfigError, match="does not take --exploration"):
+            registry.check_flags(registry.get_method(other), {"--exploration": True})
+    assert registry.resolve_exploration(cnn, None).endswith("checkpoints/exploration_cpu")
+    assert registry.resolve_exploration(cnn, str(tmp_path)) == str(tmp_path)
+    assert registry.resolve_exploration(nomap, None) is None
     with pytest.raises(ConfigError, match="unknown method 'nope'"):
         registry.get_method("nope")
     with pytest.raises(ValueError, match="registered already"):

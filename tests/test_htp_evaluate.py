@@ -68,6 +68,51 @@ def test_checkpoint_variants_run_and_missing_checkpoints_raise(tiny, tmp_path):
         )
 
 
+def test_htp_cnn_scores_each_frame_and_refuses_wrong_checkpoints(tiny, tmp_path):
+    from longhot_mjx.agents.htp.closeness import ClosenessConfig, init_closeness, save_closeness
+    from longhot_mjx.agents.htp.exploration import (
+        ExplorationConfig,
+        init_exploration,
+        predict_exploration,
+        save_exploration,
+    )
+    from longhot_mjx.evaluation.htp import make_setup
+
+    _, pool = tiny
+    config = EnvConfig(num_objects=3, collision="analytic", max_steps=15)
+    fe_config = ExplorationConfig(features=8)
+    fe = save_exploration(tmp_path / "fe", init_exploration(fe_config, jax.random.PRNGKey(3)), fe_config, 1)
+    cnn = "htp-cnn-oracle-closeness-colour-nav"
+    setup = make_setup(cnn, config, exploration=str(fe))
+    assert setup.spec.exploration == fe_config and setup.provenance["exploration"]["step"] == 1
+    env = setup.spec.make_env(pool)
+    batch, out = hs.init_batch(
+        setup.spec, env, setup.params, jnp.zeros(1, jnp.int32), jnp.zeros(1, jnp.int32)
+    )
+    want = predict_exploration(setup.params["exploration"], batch.rgb, batch.depth, fe_config)
+    np.testing.assert_allclose(np.asarray(out["exploration"]), np.asarray(want), rtol=1e-5, atol=1e-6)
+    stats = RunStats()
+    (rec,) = evaluate_htp_pool(cnn, pool, config, exploration=str(fe), stats=stats)
+    assert rec["steps"] == 15 and stats.agent_steps == 15
+    with pytest.raises(CheckpointError, match="--exploration"):
+        make_setup(cnn, config)
+    with pytest.raises(ConfigError, match="takes no --exploration"):
+        make_setup(ORACLE_COLOUR, config, exploration=str(fe))
+    fe48 = ExplorationConfig(resolution=48, features=8)
+    with pytest.raises(CheckpointError, match="48x48"):
+        make_setup(
+            cnn,
+            config,
+            exploration=str(
+                save_exploration(tmp_path / "fe48", init_exploration(fe48, jax.random.PRNGKey(0)), fe48)
+            ),
+        )
+    fo = ClosenessConfig(features=8)
+    close = save_closeness(tmp_path / "fo", init_closeness(fo, jax.random.PRNGKey(0)), fo, 1)
+    with pytest.raises(CheckpointError, match="holds a 'closeness' model, not 'exploration'"):
+        make_setup(cnn, config, exploration=str(close))
+
+
 def test_delegated_steps_execute_the_object_nav_policy(tiny, tmp_path):
     """The batch step replaces DELEGATE by the network's action, from a fresh GRU state on a hand-over."""
     from longhot_mjx.agents.networks import NetworkConfig, make_network, random_params
