@@ -11,8 +11,8 @@ import numpy as np
 
 from longhot_mjx.env.multion import MultiONConfig, MultiONEnv
 from longhot_mjx.env.multion_pool import build_multion_pool
-from longhot_mjx.scenes.episodes import GeodesicCache
-from longhot_mjx.scenes.multion_episodes import reference_legs
+from longhot_mjx.scenes.field_cache import GeodesicCache
+from longhot_mjx.scenes.multion_episodes import MULTION_FIELDS, reference_legs
 from longhot_mjx.scenes.splits import load_grid
 
 #: Start at (1, 1) facing +x; target 0 two metres ahead, target 1 up the left room, target 2 in the
@@ -22,7 +22,7 @@ TARGETS = [[3.0, 1.0], [1.0, 3.5], [6.5, 2.0]]
 
 def true_legs(start, targets) -> list[float]:
     """The reference legs of a tiny-flat episode, measured as the sampler measures them."""
-    cache = GeodesicCache(load_grid("tiny", 0))
+    cache = GeodesicCache(load_grid("tiny", 0), kind=MULTION_FIELDS)
     return [float(x) for x in reference_legs(cache, np.asarray(start, float), np.asarray(targets, float))]
 
 

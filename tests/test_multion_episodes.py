@@ -13,7 +13,7 @@ import pytest
 from longhot_mjx import cli
 from longhot_mjx.errors import EpisodeError
 from longhot_mjx.scenes.dataset import dataset_path, load_dataset
-from longhot_mjx.scenes.episodes import scene_cache
+from longhot_mjx.scenes.field_cache import scene_cache
 from longhot_mjx.scenes.multion_dataset import (
     encode_multion_dataset,
     load_multion_dataset,
@@ -23,6 +23,7 @@ from longhot_mjx.scenes.multion_dataset import (
 from longhot_mjx.scenes.multion_episodes import (
     LEG_RANGE,
     MIN_STOP_DISTANCE,
+    MULTION_FIELDS,
     MultiONEpisode,
     sample_multion_episode,
     sample_multion_episodes,
@@ -41,7 +42,7 @@ def test_sampled_episodes_follow_the_placement_rules(episodes):
     assert len({ep.episode_id for ep in episodes}) == N
     for ep in episodes:
         validate_multion_episode(ep)
-        cache = scene_cache(ep.scene_family, ep.scene_seed)
+        cache = scene_cache(ep.scene_family, ep.scene_seed, MULTION_FIELDS)
         stops = np.vstack([ep.start_position, ep.targets])
         # Every stop a navigable cell centre; every two stops >= 2 m apart (full fields, not banded).
         assert np.all(cache.grid.is_navigable(stops))

@@ -3,13 +3,15 @@
 A file is gzip-compressed JSON (UTF-8, no gzip time stamp or name, so the bytes are a pure function of
 the episodes) holding one object::
 
-    {"format": "longhot-episodes", "format_version": 1, "generator_version": "1",
+    {"format": "longhot-episodes", "format_version": 1, "generator_version": "2",
      "scene_generator_version": "1", "split": "test", "level": "default", "num_objects": 4,
      "seed": 0, "count": N, "episodes": [Episode.to_dict(), ...]}
 
 Loading parses JSON only (never code), rejects NaN/Infinity, checks every field's type and shape, and by
-default re-validates every episode against its scene (`episodes.validate_episode`), grouped by scene and
-optionally in several processes.
+default re-validates every episode against its scene (`validation.validate_episode`, on exact geodesics),
+grouped by scene and optionally in several processes. A file of another generator version (version "1"
+measured distances on fast-marching fields and has no G_ref^R) is refused with the `longhot generate`
+command that makes its episodes afresh.
 """
 
 from __future__ import annotations
@@ -24,14 +26,10 @@ from pathlib import Path
 from typing import Any
 
 from longhot_mjx.errors import EpisodeError
-from longhot_mjx.scenes.episodes import (
-    EPISODE_GENERATOR_VERSION,
-    Episode,
-    run_chunks,
-    scene_chunks,
-    validate_episode,
-)
 from longhot_mjx.scenes.floorplan import GENERATOR_VERSION
+from longhot_mjx.scenes.records import EPISODE_GENERATOR_VERSION, Episode
+from longhot_mjx.scenes.validation import validate_episode
+from longhot_mjx.scenes.workers import run_chunks, scene_chunks
 
 FORMAT = "longhot-episodes"
 FORMAT_VERSION = 1
@@ -230,11 +228,6 @@ def _header(path: Path, doc: dict[str, Any]) -> DatasetMeta:
         raise EpisodeError(
             f"{path}: header field 'format_version' {doc['format_version']} is not {FORMAT_VERSION}"
         )
-    if doc["generator_version"] != EPISODE_GENERATOR_VERSION:
-        raise EpisodeError(
-            f"{path}: header field 'generator_version' {doc['generator_version']!r} is not this code's "
-            f"{EPISODE_GENERATOR_VERSION!r}"
-        )
     if doc["scene_generator_version"] != GENERATOR_VERSION:
         raise EpisodeError(
             f"{path}: header field 'scene_generator_version' {doc['scene_generator_version']!r} is not this "
@@ -243,14 +236,24 @@ def _header(path: Path, doc: dict[str, Any]) -> DatasetMeta:
     if "episodes" not in doc or not isinstance(doc["episodes"], list):
         raise EpisodeError(f"{path}: field 'episodes' must be a list")
     _check_header_values(path, doc)
+    if doc["generator_version"] != EPISODE_GENERATOR_VERSION:  # after the values the command names
+        again = (
+            f"longhot generate --split {doc['split']} --level {doc['level']} --episodes {doc['count']} "
+            f"--objects {doc['num_objects']} --seed {doc['seed']} --out DIR"
+        )
+        raise EpisodeError(
+            f"{path}: header field 'generator_version' {doc['generator_version']!r} is not this code's "
+            f"{EPISODE_GENERATOR_VERSION!r} (version {EPISODE_GENERATOR_VERSION} measures every distance, "
+            f"G_ref and G_ref^R on exact geodesics); make the episodes afresh with `{again}`"
+        )
     return DatasetMeta(**{k: doc[k] for k in _HEADER_TYPES if k != "format"})
 
 
 def _check_header_values(path: Path, doc: dict[str, Any]) -> None:
     """The header's split, level, K, seed and count within what the generator writes."""
-    from longhot_mjx.scenes.episodes import K_MIN
     from longhot_mjx.scenes.levels import level_names
     from longhot_mjx.scenes.objects import K_MAX
+    from longhot_mjx.scenes.records import K_MIN
     from longhot_mjx.scenes.splits import SPLITS
 
     if doc["split"] not in SPLITS:

@@ -25,7 +25,6 @@ from typing import Any
 
 from longhot_mjx.errors import EpisodeError
 from longhot_mjx.scenes.dataset import MAX_SEED, _parse, dataset_path, is_dataset_file
-from longhot_mjx.scenes.episodes import run_chunks, scene_chunks
 from longhot_mjx.scenes.floorplan import GENERATOR_VERSION
 from longhot_mjx.scenes.multion_episodes import (
     M_MIN,
@@ -35,6 +34,7 @@ from longhot_mjx.scenes.multion_episodes import (
 )
 from longhot_mjx.scenes.objects import K_MAX
 from longhot_mjx.scenes.splits import SPLITS
+from longhot_mjx.scenes.workers import run_chunks, scene_chunks
 
 FORMAT = "longhot-multion-episodes"
 FORMAT_VERSION = 1

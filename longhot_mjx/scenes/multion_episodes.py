@@ -34,16 +34,15 @@ from typing import Any
 import numpy as np
 
 from longhot_mjx.errors import ConfigError, EpisodeError
-from longhot_mjx.scenes.episodes import (
-    GeodesicCache,
-    run_chunks,
-    scene_cache,
-    scene_chunks,
-)
+from longhot_mjx.scenes.field_cache import GeodesicCache, scene_cache
 from longhot_mjx.scenes.objects import K_MAX, TARGET_NAMES
 from longhot_mjx.scenes.splits import SPLITS, parse_scene_id, scene_id, scene_seeds
+from longhot_mjx.scenes.workers import run_chunks, scene_chunks
 
 MULTION_GENERATOR_VERSION = "1"
+#: The kind of field (`field_cache.FIELD_KINDS`) version 1 samples and checks its legs on: fast marching on
+#: the navigable cells (`OccupancyGrid.geodesic_field`), the fields of MultiON's episode pool.
+MULTION_FIELDS = "navigable"
 #: MultiON's benchmark task is 3-ON; m-ON with 1..K_MAX targets (one per palette colour) is allowed.
 DEFAULT_TARGETS = 3
 M_MIN = 1
@@ -265,7 +264,7 @@ def sample_multion_episode(split: str, num_objects: int, seed: int, index: int) 
     rng = multion_rng(split, m, seed, index)
     for _ in range(MAX_SCENE_DRAWS):
         sseed = int(seeds[int(rng.integers(len(seeds)))])
-        cache = scene_cache(family, sseed)
+        cache = scene_cache(family, sseed, MULTION_FIELDS)
         for _ in range(MAX_PLACEMENT_TRIES):
             placed = _place(cache, m, rng)
             if placed is None:
@@ -391,7 +390,7 @@ def validate_multion_episode(ep: MultiONEpisode, cache: GeodesicCache | None = N
       EpisodeError: naming the episode id and the field at fault.
     """
     _check_record(ep)
-    cache = scene_cache(ep.scene_family, ep.scene_seed) if cache is None else cache
+    cache = scene_cache(ep.scene_family, ep.scene_seed, MULTION_FIELDS) if cache is None else cache
     g = cache.grid
     stops = np.vstack([ep.start_position[None], ep.targets])
     labels = ["start_position"] + [f"targets[{i}]" for i in range(ep.num_objects)]
@@ -424,6 +423,7 @@ __all__ = [
     "DEFAULT_TARGETS",
     "LEG_RANGE",
     "MIN_STOP_DISTANCE",
+    "MULTION_FIELDS",
     "MULTION_GENERATOR_VERSION",
     "MultiONEpisode",
     "check_multion_args",
