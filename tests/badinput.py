@@ -221,7 +221,7 @@ def build_sandbox(root: Path) -> Path:
     for name, n, k in (("eps", 2, 4), ("eps_k2", 1, 2)):
         eps = sample_episodes("test", "default", n, k, seed=0)
         save_dataset(s / f"{name}.json.gz", eps, meta_for(eps, "test", "default", k, 0))
-    for name in ("nomap", "closeness_cpu", "objectnav"):
+    for name in ("nomap", "closeness_cpu", "objectnav", "exploration_cpu"):
         shutil.copytree(REPO / "checkpoints" / name, s / name)
     shutil.copy(REPO / "configs" / "train" / "nomap.yaml", s / "nomap.yaml")
     config = load_train_config(s / "nomap.yaml", TINY)

@@ -414,6 +414,10 @@ CASES: list[Case] = [
     C("evaluate", "objectnav with the nomap checkpoint", ["evaluate", "--method", "objectnav", "--episodes-file", "{S}/eps.json.gz", "--out", "{W}/o", "--checkpoint", "{S}/nomap"], "not 'objectnav'"),
     C("evaluate", "--checkpoint for colour object-nav HTP", ["evaluate", "--method", "htp-nearest-frontier-colour-nav", "--episodes-file", "{S}/eps.json.gz", "--workers", "1", "--out", "{W}/o", "--checkpoint", "{S}/objectnav"], "does not take --checkpoint"),
     C("evaluate", "HTP with a NoMap checkpoint as F_O", ["evaluate", "--method", "htp-nearest-frontier-colour-nav", "--episodes-file", "{S}/eps.json.gz", "--workers", "1", "--out", "{W}/o", "--closeness", "{S}/nomap"], "closeness"),
+    C("evaluate", "--exploration for a flat method", [*EVO, "--exploration", "{S}/exploration_cpu"], "--exploration"),
+    C("evaluate", "--exploration for HTP-NearestFrontier", ["evaluate", "--method", "htp-nearest-frontier-oracle-closeness-colour-nav", "--episodes-file", "{S}/eps.json.gz", "--workers", "1", "--out", "{W}/o", "--exploration", "{S}/exploration_cpu"], "does not take --exploration"),
+    C("evaluate", "HTP-CNN with the F_O checkpoint as F_E", ["evaluate", "--method", "htp-cnn-oracle-closeness-colour-nav", "--episodes-file", "{S}/eps.json.gz", "--workers", "1", "--out", "{W}/o", "--exploration", "{S}/closeness_cpu"], "not 'exploration'"),
+    C("evaluate", "HTP-CNN with a missing F_E folder", ["evaluate", "--method", "htp-cnn-oracle-closeness-colour-nav", "--episodes-file", "{S}/eps.json.gz", "--workers", "1", "--out", "{W}/o", "--exploration", "{W}/none"], "no checkpoint folder there"),
     # -- evaluate: where metrics.json goes
     C("evaluate", "--out is a file", [*EV, "--out", "{W}/f"], "is a file", file("f")),
     C("evaluate", "--out below a file", [*EV, "--out", "{W}/f/o"], "is a file", file("f")),
