@@ -22,7 +22,12 @@ def with_settings(doc: dict, args: argparse.Namespace, episodes, checkpoint: str
     if flat:  # the batches and their keys (HTP's keys are per episode; its records do not depend on B)
         settings["batch"] = args.batch
     settings["episodes_sha256"] = hashlib.sha256(listed.encode()).hexdigest()
-    for name, path in (("checkpoint", checkpoint), ("closeness", getattr(args, "closeness", None))):
+    paths = (
+        ("checkpoint", checkpoint),
+        ("closeness", getattr(args, "closeness", None)),
+        ("exploration", getattr(args, "exploration", None)),
+    )
+    for name, path in paths:
         if path is not None:
             settings[f"{name}_sha256"] = folder_digest(path)
     records = doc.pop("records")

@@ -9,11 +9,15 @@ Host-only. Methods (the registry's ``htp`` family, `evaluation.registry`), by th
   htp-nearest-frontier-colour-nav                   F_O checkpoint, object-nav without a checkpoint
                                                     (`agent.ColourObjectNav`: colour detection + A*)
   htp-nearest-frontier-oracle-closeness-colour-nav  neither checkpoint
+  htp-cnn                                           as htp-nearest-frontier, and weighted frontier
+                                                    exploration by F_E's scores (--exploration)
+  htp-cnn-oracle-closeness-colour-nav               F_E only
 
 Every method's step also computes the colour detections of `evaluation.htp_step`: the colour object-nav
 steers by them, and every agent uses them to keep the task's objects passable on its planning map
-(`agent.PassableObjectsMap`). The metrics document gets an ``"htp"`` block: where closeness and
-object-nav came from, the `HTPConfig`, the agent steps and their rate, B, groups and processes.
+(`agent.PassableObjectsMap`). The metrics document gets an ``"htp"`` block: where closeness, object-nav
+and (HTP-CNN) the exploration scores came from, the `HTPConfig`, the agent steps and their rate, B, groups
+and processes.
 
 The method's checkpoints are loaded and checked by `evaluation.htp_setup`; the agents live in the hosts of
 `evaluation.htp_hosts` (this process, or worker processes); this module is the scheduler between them and
@@ -80,6 +84,7 @@ def evaluate_htp_pool(
     *,
     checkpoint: str | None = None,
     closeness: str | None = None,
+    exploration: str | None = None,
     batch_size: int = 16,
     seed: int = 0,
     groups: int = 2,
@@ -110,9 +115,9 @@ def evaluate_htp_pool(
         raise ConfigError(f"batch_size and groups must be >= 1, got {batch_size} and {groups}")
     if processes < 0:
         raise ConfigError(f"processes must be >= 0, got {processes}")
-    setup = setup or make_setup(method, config, checkpoint, closeness)
+    setup = setup or make_setup(method, config, checkpoint, closeness, exploration=exploration)
     htp_config = htp_config or htp_config_for(config)
-    colour_nav = setup.method.colour_nav
+    colour_nav, cnn = setup.method.colour_nav, setup.method.needs_exploration
     b = min(batch_size, pool.size)
     stats = stats if stats is not None else RunStats()
     if processes == 0:
@@ -120,7 +125,7 @@ def evaluate_htp_pool(
             pool,
             setup.spec,
             setup.params,
-            LocalAgents(range(b), htp_config, colour_nav),
+            LocalAgents(range(b), htp_config, colour_nav, cnn),
             None,
             b,
             groups,
@@ -129,7 +134,7 @@ def evaluate_htp_pool(
             index_offset,
         )
     p = min(processes, b)
-    workers = AgentWorkers([range(w, b, p) for w in range(p)], htp_config, colour_nav)
+    workers = AgentWorkers([range(w, b, p) for w in range(p)], htp_config, colour_nav, cnn)
     try:
         return _run(pool, setup.spec, setup.params, None, workers, b, groups, seed, stats, index_offset)
     finally:
@@ -302,6 +307,7 @@ def evaluate_htp_episodes(
     *,
     checkpoint: str | None = None,
     closeness: str | None = None,
+    exploration: str | None = None,
     batch_size: int = 16,
     seed: int = 0,
     workers: int = 1,
@@ -323,7 +329,7 @@ def evaluate_htp_episodes(
     if videos:
         raise ConfigError("episode videos (--video) are not available for HTP methods yet")
     first, last = check_range(len(episodes), episode_range)
-    setup = make_setup(method, config, checkpoint, closeness)
+    setup = make_setup(method, config, checkpoint, closeness, exploration=exploration)
     htp_config = htp_config or htp_config_for(config)
     t0 = time.perf_counter()
     stats = RunStats()

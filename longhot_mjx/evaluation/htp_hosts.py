@@ -21,11 +21,13 @@ import cv2
 import numpy as np
 
 from longhot_mjx.agents.htp.agent import ColourObjectNav, HTPAgent, HTPConfig, HTPObservation
+from longhot_mjx.agents.htp.weighting import FrameExplorationScores
 
 
 def host_observation(out: dict[str, np.ndarray], j: int) -> HTPObservation:
     """The `HTPObservation` of row `j` of a batch step's host outputs (`evaluation.htp_step.HOST_KEYS`)."""
     det = out.get("detections")
+    fe = out.get("exploration")
     return HTPObservation(
         depth=out["depth"][j],
         odometry=out["odometry"][j],
@@ -34,19 +36,22 @@ def host_observation(out: dict[str, np.ndarray], j: int) -> HTPObservation:
         closeness=out["closeness"][j],
         collided=bool(out["collided"][j]),
         detections=None if det is None else det[j],
+        exploration=None if fe is None else fe[j],
     )
 
 
-OBS_KEYS = ("depth", "odometry", "hand", "goal_state", "closeness", "collided", "detections")
+OBS_KEYS = ("depth", "odometry", "hand", "goal_state", "closeness", "collided", "detections", "exploration")
 #: Seconds between liveness checks of the agent processes while waiting for their decisions.
 _POLL_SECONDS = 1.0
 
 Decisions = list[tuple[int, int, bool]]  # (action, nav_target, nav_reset) per slot of a job
 
 
-def make_agent(htp_config: HTPConfig, colour_nav: bool) -> HTPAgent:
-    """One world's `HTPAgent`: colour object-nav, or delegation to the batch step's object-nav policy."""
-    return HTPAgent(htp_config, ColourObjectNav(htp_config.min_detection_pixels) if colour_nav else None)
+def make_agent(htp_config: HTPConfig, colour_nav: bool, cnn: bool = False) -> HTPAgent:
+    """One world's `HTPAgent`: colour object-nav, or delegation to the batch step's object-nav policy;
+    with `cnn`, weighted frontier exploration by the frames' F_E scores (HTP-CNN)."""
+    nav = ColourObjectNav(htp_config.min_detection_pixels) if colour_nav else None
+    return HTPAgent(htp_config, nav, FrameExplorationScores() if cnn else None)
 
 
 def _step_agents(agents: dict[int, HTPAgent], slots: Sequence[int], obs: dict[str, np.ndarray]) -> Decisions:
@@ -61,8 +66,8 @@ class LocalAgents:
     """The agents of some slots in this process. `submit` queues a job (slots and their observations),
     `run_one` steps the oldest queued job and returns its slots and decisions."""
 
-    def __init__(self, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool):
-        self.agents = {int(s): make_agent(htp_config, colour_nav) for s in slots}
+    def __init__(self, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool, cnn: bool = False):
+        self.agents = {int(s): make_agent(htp_config, colour_nav, cnn) for s in slots}
         self._jobs: deque[tuple[np.ndarray, dict[str, np.ndarray]]] = deque()
 
     def reset(self, slot: int, colours: np.ndarray) -> None:
@@ -80,7 +85,9 @@ class LocalAgents:
         return slots, _step_agents(self.agents, slots, obs)
 
 
-def _agent_process(inbox, outbox, worker: int, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool):
+def _agent_process(
+    inbox, outbox, worker: int, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool, cnn: bool
+):
     """A worker process holding the agents of `slots` (see `ProcessAgents`): steps each job of `inbox`
     and puts ``("ok", worker, (slots, decisions), busy seconds)`` on `outbox`."""
     import traceback
@@ -88,7 +95,7 @@ def _agent_process(inbox, outbox, worker: int, slots: Sequence[int], htp_config:
     # One thread each: the agent processes already fill the cores, and OpenCV's pool of one thread per
     # core in every one of them would contend for the cores on the map operations.
     cv2.setNumThreads(1)
-    agents = LocalAgents(slots, htp_config, colour_nav)
+    agents = LocalAgents(slots, htp_config, colour_nav, cnn)
     outbox.put(("ready", worker, None, 0.0))
     while True:
         msg = inbox.get()
@@ -111,12 +118,19 @@ class ProcessAgents:
     queue shared by all workers (`AgentWorkers.get`)."""
 
     def __init__(
-        self, ctx, outbox, worker: int, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool
+        self,
+        ctx,
+        outbox,
+        worker: int,
+        slots: Sequence[int],
+        htp_config: HTPConfig,
+        colour_nav: bool,
+        cnn: bool = False,
     ):
         self._inbox = ctx.Queue()
         self._proc = ctx.Process(
             target=_agent_process,
-            args=(self._inbox, outbox, worker, list(map(int, slots)), htp_config, colour_nav),
+            args=(self._inbox, outbox, worker, list(map(int, slots)), htp_config, colour_nav, cnn),
             daemon=True,
         )
         self._proc.start()
@@ -168,7 +182,9 @@ def _single_threaded_children():
 class AgentWorkers:
     """The agent processes and their shared queue of decisions."""
 
-    def __init__(self, slot_sets: Sequence[Sequence[int]], htp_config: HTPConfig, colour_nav: bool):
+    def __init__(
+        self, slot_sets: Sequence[Sequence[int]], htp_config: HTPConfig, colour_nav: bool, cnn: bool = False
+    ):
         import multiprocessing
 
         ctx = multiprocessing.get_context("spawn")
@@ -177,7 +193,7 @@ class AgentWorkers:
         try:
             with _single_threaded_children():
                 for w, slots in enumerate(slot_sets):
-                    self.procs.append(ProcessAgents(ctx, self._outbox, w, slots, htp_config, colour_nav))
+                    self.procs.append(ProcessAgents(ctx, self._outbox, w, slots, htp_config, colour_nav, cnn))
             for _ in self.procs:
                 status, _, _, _ = self._get(timeout=None)
                 if status != "ready":

@@ -1,9 +1,10 @@
 """HTP evaluation setup: a method's checkpoints loaded and checked against the task, and its agent config.
 
 Host-only. `make_setup` loads what HTP method `name` (the registry's ``htp`` family, `evaluation.registry`)
-needs on the device: the F_O closeness network unless the method uses the oracle closeness, and the
-object-nav policy unless it uses the colour object-nav; both must have been trained on the images the
-evaluation renders. `htp_config_for` is the default `HTPConfig` with the task's hand capacity and motion.
+needs on the device: the F_O closeness network unless the method uses the oracle closeness, the
+object-nav policy unless it uses the colour object-nav, and HTP-CNN's F_E network; each must have been
+trained on the images the evaluation renders. `htp_config_for` is the default `HTPConfig` with the task's
+hand capacity and motion.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ def make_setup(
     checkpoint: str | None = None,
     closeness: str | None = None,
     greedy_nav: bool = False,
+    exploration: str | None = None,
 ) -> HTPSetup:
     """Load the checkpoints of HTP method `name` and check them against the task `config`.
 
@@ -83,12 +85,26 @@ def make_setup(
         if checkpoint is not None:
             raise ConfigError(f"method {name!r} uses the colour object-nav and takes no --checkpoint")
         prov["object_nav"] = "colour detection + A* (no checkpoint)"
+    exploration_config = None
+    if method.needs_exploration:
+        if exploration is None:
+            raise CheckpointError(f"method {name!r} needs an F_E checkpoint folder (--exploration PATH)")
+        from longhot_mjx.agents.htp.exploration import load_exploration
+
+        fe = load_exploration(exploration)
+        _check_images("F_E checkpoint " + str(exploration), fe.config.resolution, fe.config.max_depth, config)
+        exploration_config = fe.config
+        params["exploration"] = fe.params
+        prov["exploration"] = {"checkpoint": str(exploration), "step": fe.step}
+    elif exploration is not None:
+        raise ConfigError(f"method {name!r} explores by the nearest frontier and takes no --exploration")
     spec = StepSpec(
         env=config,
         closeness=closeness_config,
         nav=nav,
         greedy_nav=greedy_nav,
         detections=True,  # the colour object-nav, and the objects the planner treats as passable
+        exploration=exploration_config,
     )
     return HTPSetup(method, spec, params, prov)
 
