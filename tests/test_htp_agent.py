@@ -21,9 +21,9 @@ from longhot_mjx.agents.htp.agent import (
     PassableObjectsMap,
     estimate_centre,
 )
-from longhot_mjx.agents.htp.astar import plan_path
 from longhot_mjx.agents.htp.controller import CONTAINER, GOAL
 from longhot_mjx.agents.htp.mapping import FREE, OCCUPIED, MapConfig, MapWindow
+from longhot_mjx.agents.htp.planning import plan_path
 from longhot_mjx.env.config import DROP, FORWARD, PICKUP, TURN_LEFT, TURN_RIGHT, EnvConfig
 from longhot_mjx.env.pool import build_pool
 from longhot_mjx.env.rules import HELD, IN_SCENE
@@ -95,13 +95,13 @@ def test_pick_drop_retries_gives_up_after_t_p_and_excludes_until_seen_again():
     assert actions[:7] == [PICKUP, DELEGATE, DELEGATE, PICKUP, DELEGATE, DELEGATE, PICKUP]
     assert resets[:7] == [False, True, False, False, False, False, False]
     assert actions[7] == DELEGATE and actions[8] != DELEGATE  # the 6th object-nav step would exceed T_p
-    assert sim.agent.excluded[red] and sim.agent.pick is None
+    assert sim.agent.tasks.excluded[red] and sim.agent.tasks.pick is None
     # Turned away (another node-direction) the stored 0.72 stays, but the object counts as undiscovered.
     sim.pose[2] = math.pi / 2
     d = sim.step({red: 0.3})
     assert d.info["high_level"].kind == "explore" and sim.agent.best_closeness()[red] == pytest.approx(0.72)
     d = sim.step({red: 0.75})  # a new view above F_O^th brings it back
-    assert not sim.agent.excluded[red] and d.info["high_level"].target == red and d.action == PICKUP
+    assert not sim.agent.tasks.excluded[red] and d.info["high_level"].target == red and d.action == PICKUP
 
 
 def test_successful_pickup_then_the_next_sub_task_interrupts():
@@ -110,8 +110,8 @@ def test_successful_pickup_then_the_next_sub_task_interrupts():
     assert sim.step({red: 0.9}).action == PICKUP
     sim.hand[0] = 1  # picked
     d = sim.step({red: 0.0, blue: 0.6})
-    assert d.info["high_level"].kind == "explore" and sim.agent.pick is None
-    assert sim.agent.pending is None and sim.agent.excluded.sum() == 0
+    assert d.info["high_level"].kind == "explore" and sim.agent.tasks.pick is None
+    assert sim.agent.tasks.pending is None and sim.agent.tasks.excluded.sum() == 0
 
 
 def test_drop_at_goal_delivers_and_a_failed_drop_recollects():
@@ -135,18 +135,18 @@ def test_drop_at_goal_delivers_and_a_failed_drop_recollects():
     sim = make_sim()
     sim.hand[:] = [1, 0, 1]
     sim.step()
-    sim.agent.pending = (DROP, sim.hand.copy(), sim.goal.copy(), sim.pose[:2].copy())
+    sim.agent.tasks.pending = (DROP, sim.hand.copy(), sim.goal.copy(), sim.pose[:2].copy())
     sim.hand[:] = 0
     sim.goal[:] = [1, 0]
-    assert sim.step().action == PICKUP and not sim.agent.excluded[GOAL]
+    assert sim.step().action == PICKUP and not sim.agent.tasks.excluded[GOAL]
     sim.hand[2] = 1
-    assert sim.step().action != PICKUP and sim.agent.recollect == 0
+    assert sim.step().action != PICKUP and sim.agent.tasks.recollect == 0
 
     sim = make_sim()
     sim.hand[:] = [1, 1, 0]
     assert sim.step({GOAL: 0.8}).action == DROP
     sim.hand[:] = 0  # dropped, nothing delivered: the goal was not in reach
-    assert sim.step().action == PICKUP and sim.agent.excluded[GOAL]
+    assert sim.step().action == PICKUP and sim.agent.tasks.excluded[GOAL]
     sim.hand[0] = 1
     assert sim.step().action == PICKUP
     sim.hand[1] = 1
@@ -170,8 +170,8 @@ def test_a_failed_drop_silences_the_goal_there_so_a_false_closeness_cannot_loop(
         assert d.action not in (DROP, PICKUP)
         if np.hypot(*sim.pose[:2]) >= 0.9:
             break
-    assert sim.agent.excluded[GOAL] and sim.agent.best_closeness()[GOAL] == 0.0
-    assert len(sim.agent.failed_drops) == 1
+    assert sim.agent.tasks.excluded[GOAL] and sim.agent.best_closeness()[GOAL] == 0.0
+    assert len(sim.agent.tasks.failed_drops) == 1
     sim.pose[:2] = [1.5, 0.0]  # away from the failed spot a view above F_O^th counts again
     assert sim.step(false_goal).action == DROP
 
@@ -267,12 +267,6 @@ def test_estimate_centre_pushes_the_visible_surface_one_radius_back():
 # -- the batch step's perception -------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def tiny():
-    ep = tiny_episode()
-    return ep, build_pool([ep])
-
-
 def test_colour_classes_hand_made_pixels():
     rgb = np.zeros((1, 4, 3), np.uint8)
     for j, (colour, shade) in enumerate(
@@ -351,9 +345,10 @@ def test_records_do_not_depend_on_batch_groups_or_processes(tiny):
 def test_agent_process_errors_and_deaths_are_raised():
     """An agent that fails in its process raises in the parent with the worker's traceback; a process that
     dies while the parent waits for it raises instead of hanging."""
-    from longhot_mjx.evaluation.htp import _Workers, htp_config_for
+    from longhot_mjx.evaluation.htp_hosts import AgentWorkers
+    from longhot_mjx.evaluation.htp_setup import htp_config_for
 
-    workers = _Workers([[0]], htp_config_for(EnvConfig(num_objects=2)), colour_nav=True)
+    workers = AgentWorkers([[0]], htp_config_for(EnvConfig(num_objects=2)), colour_nav=True)
     try:
         workers.procs[0].reset(0, COLOURS)
         bad = {
@@ -376,28 +371,30 @@ def test_agent_process_errors_and_deaths_are_raised():
 
 
 def test_agent_processes_start_with_single_threaded_pools(monkeypatch):
-    """`_Workers` starts its agent processes seeing one OpenMP/BLAS thread; the parent's settings return."""
+    """`AgentWorkers` starts its agent processes seeing one OpenMP/BLAS thread; the parent's settings
+    return."""
     import os
 
-    from longhot_mjx.evaluation import htp
+    from longhot_mjx.evaluation import htp_hosts
+    from longhot_mjx.evaluation.htp_setup import htp_config_for
 
     seen = []
 
     class Recorder:  # stands in for an agent process: notes the environment it would inherit
         def __init__(self, ctx, outbox, worker, *args):
-            seen.append({k: os.environ.get(k) for k in htp._CHILD_THREADS})
+            seen.append({k: os.environ.get(k) for k in htp_hosts.CHILD_THREADS})
             outbox.put(("ready", worker, None, 0.0))
             self.alive, self.outstanding = True, 0
 
         def close(self):
             pass
 
-    monkeypatch.setattr(htp, "_ProcessAgents", Recorder)
+    monkeypatch.setattr(htp_hosts, "ProcessAgents", Recorder)
     monkeypatch.setenv("OMP_NUM_THREADS", "7")
     monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
-    workers = htp._Workers([[0], [1]], htp.htp_config_for(EnvConfig(num_objects=2)), colour_nav=True)
+    workers = htp_hosts.AgentWorkers([[0], [1]], htp_config_for(EnvConfig(num_objects=2)), colour_nav=True)
     workers.close()
-    assert seen == [dict.fromkeys(htp._CHILD_THREADS, "1")] * 2
+    assert seen == [dict.fromkeys(htp_hosts.CHILD_THREADS, "1")] * 2
     assert os.environ["OMP_NUM_THREADS"] == "7" and "OPENBLAS_NUM_THREADS" not in os.environ
 
 

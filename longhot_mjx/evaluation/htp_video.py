@@ -2,9 +2,10 @@
 
 `run_htp_episode` steps one world through the evaluator's own pieces: the jitted batch step of
 `evaluation.htp_step` (`init_batch` / `step_batch`, a batch of one), the agent and observations that
-`evaluation.htp.evaluate_htp_pool` builds, the same method setup (`make_setup`), HTP config
-(`htp_config_for`) and keys (the seed, and the episode's evaluation index). So the episode is the one the
-evaluation runs (records do not depend on the batch), and its record has the same keys and values.
+`evaluation.htp.evaluate_htp_pool` builds (`evaluation.htp_hosts`), the same method setup and HTP config
+(`evaluation.htp_setup`: `make_setup`, `htp_config_for`) and keys (the seed, and the episode's evaluation
+index). So the episode is the one the evaluation runs (records do not depend on the batch), and its record
+has the same keys and values.
 
 Recording (`out_dir` given) writes ``out_dir/htp_episode_XXXX.mp4`` (XXXX: the evaluation index) and
 PNG stills ``htp_episode_XXXX_tTTTT_<event>.png``. A frame (`viz.video.compose_frame`) holds a header
@@ -40,20 +41,16 @@ from longhot_mjx.env.config import ACTION_NAMES, EnvConfig
 from longhot_mjx.env.pool import EpisodePool, build_pool
 from longhot_mjx.env.rules import DELIVERED, HELD, IN_SCENE
 from longhot_mjx.errors import ConfigError, LongHotError
-from longhot_mjx.evaluation.htp import (
-    HTPSetup,
-    evaluate_htp_episodes,
-    host_observation,
-    htp_config_for,
-    make_agent,
-    make_setup,
-)
+from longhot_mjx.evaluation.htp import evaluate_htp_episodes
+from longhot_mjx.evaluation.htp_hosts import host_observation, make_agent
+from longhot_mjx.evaluation.htp_setup import HTPSetup, htp_config_for, make_setup
 from longhot_mjx.evaluation.htp_step import init_batch, step_batch
 from longhot_mjx.evaluation.rollout import POOL_EPISODES, RECORD_KEYS
 from longhot_mjx.evaluation.video import VIDEO_FPS, VIDEO_SIZE, check_video_request
 from longhot_mjx.scenes import objects
 from longhot_mjx.scenes.floorplan import FloorPlan
-from longhot_mjx.viz.htp import GroundTruth, HTPView, draw_htp_state
+from longhot_mjx.viz.htp import GroundTruth, draw_htp_state
+from longhot_mjx.viz.htp_view import HTPView
 from longhot_mjx.viz.topdown import _u8
 from longhot_mjx.viz.video import HeaderLine, Mp4Writer, compose_frame, depth_picture
 
@@ -235,6 +232,7 @@ def run_htp_episode(
     *,
     checkpoint: str | None = None,
     closeness: str | None = None,
+    exploration: str | None = None,
     setup: HTPSetup | None = None,
     htp_config: HTPConfig | None = None,
     seed: int = 0,
@@ -267,11 +265,11 @@ def run_htp_episode(
         )
     if still_every < 0:
         raise ConfigError(f"still_every must be >= 0, got {still_every}")
-    setup = setup or make_setup(method, config, checkpoint, closeness)
+    setup = setup or make_setup(method, config, checkpoint, closeness, exploration=exploration)
     htp_config = htp_config or htp_config_for(config)
     spec, params = setup.spec, setup.params
     e = index if evaluation_index is None else int(evaluation_index)
-    agent = make_agent(htp_config, setup.method.colour_nav)
+    agent = make_agent(htp_config, setup.method.colour_nav, setup.method.needs_exploration)
     agent.reset(np.asarray(pool.target_color)[index])
     recorder = None
     if out_dir is not None:
@@ -370,6 +368,7 @@ def evaluate_htp_with_videos(
     *,
     checkpoint: str | None = None,
     closeness: str | None = None,
+    exploration: str | None = None,
     batch_size: int = 16,
     seed: int = 0,
     workers: int = 1,
@@ -395,6 +394,7 @@ def evaluate_htp_with_videos(
         config,
         checkpoint=checkpoint,
         closeness=closeness,
+        exploration=exploration,
         batch_size=batch_size,
         seed=seed,
         workers=workers,
@@ -408,7 +408,7 @@ def evaluate_htp_with_videos(
     if not videos:
         return doc
     assert video_dir is not None
-    setup = make_setup(method, config, checkpoint, closeness)
+    setup = make_setup(method, config, checkpoint, closeness, exploration=exploration)
     pool = build_pool(list(episodes[:videos]), workers=workers)
     entries = []
     for i in range(videos):

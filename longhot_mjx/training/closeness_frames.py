@@ -22,8 +22,9 @@ every other output. Choices left open by the paper ("d is the true distance to t
   target pixel is assigned to the target whose cylinder contains the pixel's back-projected hit point).
   Out of view, occluded by walls or furniture, or beyond 5 m all give 0 (docs/task.md §7's "found").
 
-Used by `training.supervised` (training and evaluation frames) and `evaluation.htp_step` (the oracle
-closeness, `frame_at`). All functions here are jittable.
+Used by `training.supervised` (training and evaluation frames), `training.autoencoder` (F_A's frames and
+their target-pixel masks) and `evaluation.htp_step` (the oracle closeness, `frame_at`). All functions here
+are jittable.
 """
 
 from __future__ import annotations
@@ -86,6 +87,8 @@ class ClosenessBatch:
 
     Attributes:
       rgb: uint8 (B, R, R, 3). depth: float32 (B, R, R, 1) planar depth (m), clipped to max_depth.
+      classes: int8 (B, R, R) the renderer's class image (`objects.CLASS_*`: target, container, goal pixels,
+        ...), e.g. the target-pixel mask of the auto-encoder's weighted loss.
       labels: float32 (B, 10) closeness labels.
       distance: float32 (B, 10) the distance the label uses (m); `FAR` for objects not in the scene.
       seen: bool (B, 10) the object is in the scene and shown by the frame.
@@ -95,6 +98,7 @@ class ClosenessBatch:
 
     rgb: jax.Array
     depth: jax.Array
+    classes: jax.Array
     labels: jax.Array
     distance: jax.Array
     seen: jax.Array
@@ -121,7 +125,7 @@ def navigable_boxes(pool: EpisodePool) -> jax.Array:
     return jnp.stack([x0, y0, x1, y1], axis=-1).astype(jnp.int32)
 
 
-def _is_navigable(pool: EpisodePool, ep: jax.Array, xy: jax.Array) -> jax.Array:
+def is_navigable(pool: EpisodePool, ep: jax.Array, xy: jax.Array) -> jax.Array:
     """bool (...): the cell under each point (..., 2) is on episode `ep`'s grid and navigable."""
     h, w = pool.navigable.shape[-2:]
     ij = jnp.floor((xy - pool.grid_origin[ep]) / pool.cell_size).astype(jnp.int32)
@@ -154,7 +158,7 @@ def sample_pose(
     lo, hi = nav_box[ep, :2], nav_box[ep, 2:]
     cells = jax.random.randint(k_u, (t, 2), lo, hi + 1)
     uni = pool.grid_origin[ep] + (cells + jax.random.uniform(k_uj, (t, 2))) * pool.cell_size
-    uni_xy, uni_ok = _first_valid(uni, _is_navigable(pool, ep, uni))
+    uni_xy, uni_ok = _first_valid(uni, is_navigable(pool, ep, uni))
     uni_xy = jnp.where(uni_ok, uni_xy, pool.start_pose[ep, :2])
 
     obj_xy = object_positions(pool, ep)
@@ -162,7 +166,7 @@ def sample_pose(
     r = jax.random.uniform(k_r, (t,), minval=sampling.near_min, maxval=sampling.near_max)
     a = jax.random.uniform(k_a, (t,), minval=-jnp.pi, maxval=jnp.pi)
     near = target + r[:, None] * jnp.stack([jnp.cos(a), jnp.sin(a)], axis=-1)
-    near_xy, near_ok = _first_valid(near, _is_navigable(pool, ep, near))
+    near_xy, near_ok = _first_valid(near, is_navigable(pool, ep, near))
 
     use_near = near_ok & (jax.random.uniform(k_mode) < sampling.near_fraction)
     jitter = math.radians(sampling.yaw_jitter_deg)
@@ -245,6 +249,7 @@ def frame_at(
     return ClosenessBatch(
         rgb=rgb,
         depth=depth[..., None],
+        classes=cls.astype(jnp.int8),
         labels=jnp.zeros(NUM_OUTPUTS, jnp.float32).at[slots].set(labels),
         distance=jnp.full(NUM_OUTPUTS, FAR, jnp.float32).at[slots].set(jnp.where(present, dist, FAR)),
         seen=jnp.zeros(NUM_OUTPUTS, bool).at[slots].set(seen),
