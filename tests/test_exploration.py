@@ -182,11 +182,15 @@ def test_evaluation_matches_a_numpy_recount(pool, trained):
     result = evaluate_exploration(state.params, config, pool, key)
     nav_box = navigable_boxes(pool)
     preds, labels, fronts = [], [], []
+
+    @jax.jit
+    def frames_and_outputs(params, k):
+        b = sample_exploration_frames(pool, k, 32, config.camera, config.sampling, nav_box, NET)
+        return b, exploration_outputs(params, b.rgb, b.depth, NET)
+
     for i in range(2):  # 64 frames in batches of 32, as the evaluation draws them
-        b = sample_exploration_frames(
-            pool, jax.random.fold_in(key, i), 32, config.camera, config.sampling, nav_box, NET
-        )
-        preds.append(np.asarray(exploration_outputs(state.params, b.rgb, b.depth, NET)))
+        b, out = frames_and_outputs(state.params, jax.random.fold_in(key, i))
+        preds.append(np.asarray(out))
         labels.append(np.asarray(b.labels))
         fronts.append(np.asarray(b.has_frontier))
     p, y, f = (np.concatenate(a).astype(np.float64) for a in (preds, labels, fronts))
