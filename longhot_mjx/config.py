@@ -68,6 +68,28 @@ def config_from_dict(cls: type[T], d: Mapping[str, Any], source: str = "<dict>")
     return _build(cls, raw, "", _Provenance(sources, f"defaults of {cls.__name__}"))
 
 
+def override_config(config: T, overrides: Iterable[str] = (), prefix: str = "") -> T:
+    """`config` (a dataclass instance) with dotted `overrides` applied and every value checked again.
+
+    Args:
+      overrides: strings ``"key.sub=value"`` relative to `config`; later ones win.
+      prefix: how the keys are written where they came from (``"htp."`` for ``--set htp.KEY=VALUE``):
+        messages name ``prefix + key``.
+    Raises:
+      ConfigError: an unknown key, a wrong type, a value the class refuses, a malformed override.
+    """
+    cls = type(config)
+    raw = to_dict(config)
+    sources: dict[str, str] = {}
+    for text in overrides:
+        key, value = _parse_override(text)
+        nested: Any = value
+        for part in reversed(key.split(".")):
+            nested = {part: nested}
+        _merge(cls, raw, nested, prefix, f"override {_shown(prefix + str(text))}", sources)
+    return _build(cls, raw, prefix, _Provenance(sources, f"defaults of {cls.__name__}"))
+
+
 def to_dict(config: Any) -> Any:
     """JSON-ready nested dict of a dataclass config (tuples become lists)."""
     if dataclasses.is_dataclass(config) and not isinstance(config, type):

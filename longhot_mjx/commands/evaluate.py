@@ -65,7 +65,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--env-config", default=None, help="transport config YAML (default: packaged)")
     parser.add_argument(
-        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key (repeatable)"
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config key (repeatable): the env config's, or with htp.KEY an HTP method's agent "
+        "config (`HTPConfig`, e.g. htp.graph_memory=false for an ablation)",
     )
     parser.add_argument("--batch", type=_positive, default=256, help="worlds stepped together")
     parser.add_argument("--workers", type=_positive, default=2, help="host processes for episodes and fields")
@@ -161,6 +166,18 @@ def run(args: argparse.Namespace) -> int:
             "--video": bool(args.video),
         },
     )
+    env_sets, htp_sets = split_htp_settings(args.set)
+    if htp_sets and method.family != "htp":
+        from longhot_mjx.errors import ConfigError
+
+        raise ConfigError(
+            f"--set htp.{htp_sets[0]}: method {args.method!r} is not an HTP variant and has no HTP config"
+        )
+    if htp_sets:  # refused before any work (the run applies them to the task's config again)
+        from longhot_mjx.agents.htp.interface import HTPConfig
+        from longhot_mjx.config import override_config
+
+        override_config(HTPConfig(), htp_sets, "htp.")
     checkpoint, args.closeness = resolve_checkpoints(method, args.checkpoint, args.closeness)
     args.exploration = resolve_exploration(method, args.exploration)
     if checkpoint is not None:
@@ -169,13 +186,16 @@ def run(args: argparse.Namespace) -> int:
     if method.family == "objectnav":
         return _run_objectnav(args, out, checkpoint)
     episodes, source = _episodes(args)
-    overrides = [f"num_objects={episodes[0].num_objects}", *args.set]
+    overrides = [f"num_objects={episodes[0].num_objects}", *env_sets]
     if args.early_termination:
         overrides.append("early_termination=true")
     config = load_env_config(args.env_config, overrides)
     if method.family == "htp":
+        from longhot_mjx.evaluation.htp_setup import htp_config_for
+
         evaluate = functools.partial(
             evaluate_htp_with_videos,
+            htp_config=htp_config_for(config, htp_sets),
             closeness=args.closeness,
             exploration=args.exploration,
             processes=0 if args.processes is None else args.processes,
@@ -206,6 +226,19 @@ def run(args: argparse.Namespace) -> int:
     for v in doc.get("videos", []):
         print(f"wrote {v['file']} ({v['frames']} frames)")
     return 0
+
+
+def split_htp_settings(settings: list[str]) -> tuple[list[str], list[str]]:
+    """``--set`` values split into the env config's and the HTP config's (``htp.KEY=VALUE``, returned
+    without ``htp.``)."""
+    env, htp = [], []
+    for text in settings:
+        key = str(text).partition("=")[0].strip()
+        if key.startswith("htp."):
+            htp.append(str(text).strip()[len("htp.") :])
+        else:
+            env.append(text)
+    return env, htp
 
 
 def _episodes(args: argparse.Namespace) -> tuple[list, dict]:

@@ -205,7 +205,7 @@ def _run(
         g.batch, out = init_batch(spec, env, params, idx, idx + offset)
         g.flight = (out, np.arange(len(g.slots)))
         for s in g.slots:
-            host_of(s).reset(s, colours[s])
+            host_of(s).reset(s, colours[s], (seed, int(s) + offset))
 
     def route(g: _Group, out: dict[str, Any], rows: np.ndarray) -> None:
         """Record ended episodes, start the next ones, and send the other slots' observations."""
@@ -221,7 +221,7 @@ def _run(
                 records[e] = rec
                 if next_episode < n:
                     episode[s] = next_episode
-                    host_of(s).reset(s, colours[next_episode])
+                    host_of(s).reset(s, colours[next_episode], (seed, next_episode + offset))
                     controls[:, s] = 0
                     controls[_ROW["reset"], s] = 1
                     controls[_ROW["reset_episode"], s] = next_episode

@@ -70,8 +70,9 @@ class LocalAgents:
         self.agents = {int(s): make_agent(htp_config, colour_nav, cnn) for s in slots}
         self._jobs: deque[tuple[np.ndarray, dict[str, np.ndarray]]] = deque()
 
-    def reset(self, slot: int, colours: np.ndarray) -> None:
-        self.agents[int(slot)].reset(colours)
+    def reset(self, slot: int, colours: np.ndarray, seed: tuple[int, int] | None = None) -> None:
+        """Start slot `slot`'s episode; `seed` (evaluation seed, episode index) keys its ablations' draws."""
+        self.agents[int(slot)].reset(colours, seed)
 
     def submit(self, slots: np.ndarray, obs: dict[str, np.ndarray]) -> None:
         self._jobs.append((slots, obs))
@@ -104,8 +105,8 @@ def _agent_process(
         resets, step_slots, obs = msg
         t0 = time.perf_counter()
         try:
-            for slot, colours in resets:
-                agents.reset(slot, colours)
+            for slot, colours, seed in resets:
+                agents.reset(slot, colours, seed)
             decisions = _step_agents(agents.agents, step_slots, obs)
             outbox.put(("ok", worker, (step_slots, decisions), time.perf_counter() - t0))
         except Exception:  # report to the parent, which raises
@@ -134,15 +135,15 @@ class ProcessAgents:
             daemon=True,
         )
         self._proc.start()
-        self._resets: list[tuple[int, np.ndarray]] = []
+        self._resets: list[tuple[int, np.ndarray, tuple[int, int] | None]] = []
         self.outstanding = 0  # jobs submitted and not answered
 
     @property
     def alive(self) -> bool:
         return self._proc.is_alive()
 
-    def reset(self, slot: int, colours: np.ndarray) -> None:
-        self._resets.append((int(slot), np.asarray(colours)))
+    def reset(self, slot: int, colours: np.ndarray, seed: tuple[int, int] | None = None) -> None:
+        self._resets.append((int(slot), np.asarray(colours), seed))
 
     def submit(self, slots: np.ndarray, obs: dict[str, np.ndarray]) -> None:
         self._inbox.put((self._resets, slots, obs))

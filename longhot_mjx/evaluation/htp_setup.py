@@ -4,16 +4,19 @@ Host-only. `make_setup` loads what HTP method `name` (the registry's ``htp`` fam
 needs on the device: the F_O closeness network unless the method uses the oracle closeness, the
 object-nav policy unless it uses the colour object-nav, and HTP-CNN's F_E network; each must have been
 trained on the images the evaluation renders. `htp_config_for` is the default `HTPConfig` with the task's
-hand capacity and motion.
+hand capacity and motion, and the overrides of ``longhot evaluate --set htp.KEY=VALUE`` (the ablations'
+switches among them).
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterable
 from typing import Any
 
 from longhot_mjx.agents.htp.agent import HTPConfig
 from longhot_mjx.agents.htp.astar import ControllerConfig
+from longhot_mjx.config import override_config
 from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.errors import CheckpointError, ConfigError
 from longhot_mjx.evaluation.htp_methods import HTPMethod
@@ -109,14 +112,16 @@ def make_setup(
     return HTPSetup(method, spec, params, prov)
 
 
-def htp_config_for(config: EnvConfig) -> HTPConfig:
-    """The default `HTPConfig` with the task's hand capacity and motion."""
+def htp_config_for(config: EnvConfig, overrides: Iterable[str] = ()) -> HTPConfig:
+    """The default `HTPConfig` with the task's hand capacity and motion, then `overrides` (``KEY=VALUE``
+    strings of `HTPConfig` fields, dotted into its modules' configs; `ConfigError` names ``htp.KEY``)."""
     controller = ControllerConfig(
         forward_step=config.forward_step, turn_degrees=config.turn_degrees, mark_collisions=False
     )
-    return HTPConfig(
+    base = HTPConfig(
         hand_capacity=config.hand_capacity, forward_step=config.forward_step, controller=controller
     )
+    return override_config(base, overrides, "htp.") if overrides else base
 
 
 def _check_images(what: str, resolution: int, max_depth: float, config: EnvConfig) -> None:

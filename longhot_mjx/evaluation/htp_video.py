@@ -270,7 +270,7 @@ def run_htp_episode(
     spec, params = setup.spec, setup.params
     e = index if evaluation_index is None else int(evaluation_index)
     agent = make_agent(htp_config, setup.method.colour_nav, setup.method.needs_exploration)
-    agent.reset(np.asarray(pool.target_color)[index])
+    agent.reset(np.asarray(pool.target_color)[index], (seed, e))
     recorder = None
     if out_dir is not None:
         folder = Path(out_dir)

@@ -27,6 +27,11 @@
    * **Pickup[o] / Drop**: the pick-drop module (`pickdrop`, whose docstring gives its rules and the
      judging of PICKUP / DROP outcomes).
 
+Ablations (`interface.HTPConfig`'s ``graph_memory``, ``random_closeness``, ``random_exploration``,
+``random_nav_fraction``, and the "off" values of the additions above, `ablations`): the random ones draw
+from the episode's stream (`reset`'s ``seed``, `ablations.episode_rng`); with every switch at its default
+nothing draws from it.
+
 The agent's state is a few named parts: the modules (map, graph, tracker, controller, object-nav), the
 exploration state (`explore.ExploreState`, in ``explorer.state``), the sub-tasks' state
 (`pickdrop.TaskState`, ``tasks``) and the step bookkeeping (`StepState`, ``steps``).
@@ -50,6 +55,12 @@ from typing import Any
 
 import numpy as np
 
+from longhot_mjx.agents.htp.ablations import (
+    NAV_ACTIONS,
+    RandomExplorationScores,
+    RandomFrontier,
+    episode_rng,
+)
 from longhot_mjx.agents.htp.astar import MOVING, PointNavController, face_heading
 from longhot_mjx.agents.htp.controller import GOAL, NUM_OBJECTS, TaskKnowledge, high_level_action
 from longhot_mjx.agents.htp.explore import Explorer, ExploreState
@@ -85,12 +96,15 @@ class StepState:
       t: steps taken. info: the last step's info dict (see the module docstring).
       nav_used: this step ran the object-nav component (its recurrent state is then no longer fresh).
       recent: ``(x, y, action)`` of the last three steps, for `HTPAgent._undither`.
+      best_seen: float64 ``(10,)`` the best closeness seen per object (what the agent keeps of it
+        without the graph's memory, ``HTPConfig.graph_memory`` off).
     """
 
     t: int = 0
     info: dict[str, Any] = dataclasses.field(default_factory=dict)
     nav_used: bool = False
     recent: list[tuple[float, float, int]] = dataclasses.field(default_factory=list)
+    best_seen: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(NUM_OBJECTS))
 
 
 class HTPAgent:
@@ -111,6 +125,9 @@ class HTPAgent:
     ):
         self.config = cfg = config or HTPConfig()
         self.object_nav: ObjectNav = object_nav if object_nav is not None else DelegatedObjectNav()
+        self.rng = episode_rng(None)  # the episode's random stream (ablations only), re-made by `reset`
+        if exploration is not None and cfg.random_exploration:
+            exploration = RandomExplorationScores(exploration, lambda: self.rng)
         self.exploration = exploration
         self.map = ExploredMap(cfg.map)
         self.nav_map = PassableObjectsMap(self.map, cfg.object_clear_radius)
@@ -119,8 +136,12 @@ class HTPAgent:
         weighted = exploration is not None
         self.tracker = FrontierTracker(cfg.graph.num_directions, segments=weighted, config=cfg.frontier)
         self.controller = PointNavController(cfg.planner, cfg.controller)
-        if exploration is None:
-            scorer: FrontierScorer = NearestFrontier(cfg.frontier_search_radius)
+        margin = cfg.score_switch_margin if weighted else cfg.frontier_switch_margin
+        if exploration is None and cfg.random_exploration:  # a random frontier, kept until it is done
+            scorer: FrontierScorer = RandomFrontier(lambda: self.rng)
+            margin = 0.0
+        elif exploration is None:
+            scorer = NearestFrontier(cfg.frontier_search_radius)
         else:
             scorer = WeightedFrontier(exploration, self.graph, distance_weight=cfg.score_distance_weight)
         self.explorer = Explorer(
@@ -132,8 +153,8 @@ class HTPAgent:
             self.controller,
             scorer,
             self.drive_to,
-            cfg.score_switch_margin if weighted else cfg.frontier_switch_margin,
-            commit=weighted and cfg.weighted_commit,
+            margin,
+            commit=(weighted and cfg.weighted_commit) or (not weighted and cfg.random_exploration),
         )
         self.target_colours = np.zeros(0, np.int64)
         self.tasks = TaskState()
@@ -154,14 +175,17 @@ class HTPAgent:
         return self.explorer.state
 
     # ------------------------------------------------------------------------------------- episode
-    def reset(self, target_colours: Sequence[int]) -> None:
-        """Start an episode whose K targets have palette colours `target_colours` (K,)."""
+    def reset(self, target_colours: Sequence[int], seed: int | Sequence[int] | None = None) -> None:
+        """Start an episode whose K targets have palette colours `target_colours` (K,); `seed` (the
+        evaluation's seed and the episode's index in the evaluated set) keys the random stream of the
+        ablations (`ablations.episode_rng`; None: seed 0)."""
         colours = np.asarray(target_colours, np.int64).reshape(-1)
         if len(colours) == 0 or colours.min() < 0 or colours.max() >= K_MAX:
             raise ValueError(f"target colours must be 1..{K_MAX} palette indices, got {colours.tolist()}")
         if len(set(colours.tolist())) != len(colours):
             raise ValueError(f"target colours repeat: {colours.tolist()}")
         self.target_colours = colours
+        self.rng = episode_rng(seed)
         self.map.reset()
         self.nav_map.reset()
         self.graph.reset()
@@ -183,6 +207,8 @@ class HTPAgent:
         hand = np.asarray(obs.hand, np.float64).reshape(-1) > 0.5
         goal = np.asarray(obs.goal_state, np.float64).reshape(-1) > 0.5
         score = np.asarray(obs.closeness, np.float64).reshape(-1)
+        if self.config.random_closeness and score.shape == (NUM_OBJECTS,):
+            score = self.rng.random(NUM_OBJECTS)
         if hand.shape != (k + 1,) or goal.shape != (k,) or score.shape != (NUM_OBJECTS,):
             raise ValueError(
                 f"observation for K={k} needs hand ({k + 1},), goal_state ({k},), closeness "
@@ -202,7 +228,10 @@ class HTPAgent:
             for obj in np.nonzero(det[:, 0] >= cfg.min_detection_pixels)[0]:
                 self.nav_map.set_object(int(obj), estimate_centre(pose, det[obj, 1], det[obj, 2]))
         loc = self.graph.update(xy, yaw, steps.t)
-        self.graph.write(CLOSENESS_SLOT, score.astype(np.float32))
+        if cfg.graph_memory:
+            self.graph.write(CLOSENESS_SLOT, score.astype(np.float32))
+        else:
+            steps.best_seen = np.maximum(steps.best_seen, score)
         if self.exploration is not None:
             self.exploration.observe(self.graph, obs, loc)
         tasks.excluded &= ~(score > cfg.closeness_threshold)
@@ -210,7 +239,8 @@ class HTPAgent:
         steps.info = info
         steps.nav_used = False
         action = self._decide(obs, hand, goal, score, pose, loc.node)
-        action = self._undither(action, pose, info.get("waypoint"))
+        if cfg.undither:
+            action = self._undither(action, pose, info.get("waypoint"))
         steps.t += 1
         nav_target, nav_reset = -1, False
         if action == DELEGATE:
@@ -258,7 +288,10 @@ class HTPAgent:
         return int(obj)
 
     def best_closeness(self) -> np.ndarray:
-        """float64 ``(10,)`` the highest closeness stored for each object over all node-directions."""
+        """float64 ``(10,)`` the highest closeness stored for each object over all node-directions (without
+        the graph's memory: the best seen so far)."""
+        if not self.config.graph_memory:
+            return self.steps.best_seen.copy()
         table = self.graph.slot(CLOSENESS_SLOT)
         if table.shape[0] == 0:
             return np.zeros(NUM_OBJECTS)
@@ -318,9 +351,10 @@ class HTPAgent:
         action = self.explorer.sweep(obs, pose, info)
         if action is not None:
             return action
-        tasks.excluded[:] = False
-        tasks.revisit_excluded[:] = False
-        info["mode"] = "wander"
+        if cfg.wander:
+            tasks.excluded[:] = False
+            tasks.revisit_excluded[:] = False
+        info["mode"] = "wander" if cfg.wander else "idle"
         return TURN_LEFT
 
     # ------------------------------------------------------------------------------------- pick-drop
@@ -336,6 +370,9 @@ class HTPAgent:
         if score[obj] >= cfg.closeness_threshold and ready:
             info["mode"] = "drop" if obj == GOAL else "pickup"
             return DROP if obj == GOAL else PICKUP
+        if not cfg.graph_memory and pd.phase != "object_nav":  # no stored place to go to: object-nav now
+            pd.phase = "object_nav"
+            self.object_nav.start(self._slot(obj))
         if pd.phase == "approach":
             table = self.graph.slot(CLOSENESS_SLOT)[:, :, obj]
             flat = int(np.argmax(table))
@@ -363,6 +400,9 @@ class HTPAgent:
             tasks.give_up()
             return self._after_give_up(obs, pose, node)
         info["mode"] = "object_nav"
+        if cfg.random_nav_fraction > 0 and self.rng.random() < cfg.random_nav_fraction:
+            info["random_nav"] = True
+            return NAV_ACTIONS[int(self.rng.integers(len(NAV_ACTIONS)))]
         self.steps.nav_used = True
         return self.object_nav.act(self, obs, self._slot(obj))
 

@@ -73,7 +73,34 @@ class HTPConfig:
       object_clear_radius: metres around an object's estimated centre shown passable.
       failed_drop_radius: within this many metres of a DROP that delivered nothing, the goal's closeness
         is read as 0 (0: never).
+      graph_memory: the pick-drop module drives to the node-direction where the graph stored the
+        target's best closeness and hands over to object-nav there. False (the paper's "HTP w/o graph"):
+        the agent remembers per object only the best closeness seen so far (what the high-level
+        controller needs to call it discovered), not where; the pick-drop module hands over to object-nav
+        at once, wherever the agent stands. The explored map (frontiers, A* planning) and the graph's
+        nodes (frontier parents, the sweep's "where the agent stood") are kept; no closeness is written
+        to the graph's node-directions (pictures show none).
+      random_closeness: replace each frame's closeness (F_O or the oracle) by 10 uniform numbers in
+        [0, 1) drawn from the episode's stream (`ablations.episode_rng`): both the stored scores and the
+        PICKUP / DROP decisions read them (the paper's "random closeness scores").
+      random_exploration: replace the exploration scores by uniform numbers in [0, 1) at each scoring
+        (the paper's "random exploration scores"): score-weighted exploration's F_E table
+        (`ablations.RandomExplorationScores`); NearestFrontier's path-length rule, so the goal is a
+        random reachable frontier kept until reached, unreachable or explored (`ablations.RandomFrontier`).
+      random_nav_fraction: each object-nav step is replaced, with this probability, by a uniformly random
+        FORWARD / TURN_LEFT / TURN_RIGHT (the paper's 50%: 0.5); a replaced step does not run the
+        object-nav component.
+      wander: with nothing left at all (no frontier, nothing to revisit or sweep), forget the objects
+        given up and the failed revisits so they can be tried again, while turning in place. False: turn
+        in place and keep them.
+      undither: a third turn back and forth on the spot towards a waypoint within 45 degrees becomes a
+        FORWARD (`agent.HTPAgent._undither`). False: the A* controller's turns as they come.
       graph, map, planner, controller, frontier: the modules' configs.
+
+    The additions to NearestFrontier that the paper does not have, and their "off" values:
+    ``revisit_when_explored=False``, ``sweep_radius=None``, ``wander=False``, ``look_around_steps=0``,
+    ``failed_drop_radius=0``, ``undither=False``, ``frontier_switch_margin=0``,
+    ``frontier_candidates="representatives"``. `longhot evaluate --set htp.KEY=VALUE` sets any field.
     """
 
     closeness_threshold: float = 0.7
@@ -99,6 +126,12 @@ class HTPConfig:
     passable_objects: bool = True
     object_clear_radius: float = 0.3
     failed_drop_radius: float = 1.0
+    graph_memory: bool = True
+    random_closeness: bool = False
+    random_exploration: bool = False
+    random_nav_fraction: float = 0.0
+    wander: bool = True
+    undither: bool = True
     graph: GraphConfig = dataclasses.field(default_factory=GraphConfig)
     map: MapConfig = dataclasses.field(default_factory=MapConfig)
     planner: PlannerConfig = dataclasses.field(default_factory=PlannerConfig)
@@ -133,6 +166,8 @@ class HTPConfig:
             raise ValueError("need forward_step > 0, frontier_search_radius > 0 and blacklist_radius >= 0")
         if self.sweep_radius is not None and not self.sweep_radius > 0:
             raise ValueError(f"sweep_radius must be positive (or None), got {self.sweep_radius}")
+        if not 0 <= self.random_nav_fraction <= 1:
+            raise ValueError(f"random_nav_fraction must be in [0, 1], got {self.random_nav_fraction}")
         if self.min_detection_pixels < 1:
             raise ValueError(f"min_detection_pixels must be >= 1, got {self.min_detection_pixels}")
 
