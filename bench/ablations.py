@@ -223,7 +223,10 @@ def markdown(found: dict[Cell, dict], names: Sequence[str], objects: Sequence[in
             cells = [_pct(found[c], key) if (c := Cell(name, k)) in found else "—" for k in objects]
             switches = ", ".join(f"`{s}`" for s in sets) or "(defaults)"
             lines.append(f"| {label} (`{name}`) | {switches} | " + " | ".join(cells) + " |")
+    commits = sorted({str(d.get("commit", "?")) for d in found.values()})
     lines += ["", "## Cells", ""]
+    if len(commits) > 1:
+        lines += [f"The cells ran at {len(commits)} commits: {', '.join(commits)}.", ""]
     for cell in grid(names, objects):
         doc = found.get(cell)
         if doc is None:
@@ -269,6 +272,7 @@ def figure(found: dict[Cell, dict], names: Sequence[str], objects: Sequence[int]
                     ylabel=title,
                     ylim=(0.0, 100.0),
                     size=(600, 420),
+                    xticks=objects,
                 )
             else:
                 img = draw_lines(
@@ -277,6 +281,7 @@ def figure(found: dict[Cell, dict], names: Sequence[str], objects: Sequence[int]
                     xlabel="K (targets)",
                     ylim=(0.0, 100.0),
                     size=(600, 420),
+                    xticks=objects,
                 )
             panels.append(img)
         rows.append(np.concatenate(panels, axis=1))
@@ -297,7 +302,8 @@ def report(
     text += f"\nReport written by `{command}` at {commit()} on {cpu_model()}.\n"
     md = write_text(out / "ablations.md", text)
     devices = sorted({d.get("device", "?") for d in found.values()})
-    footer = [command[:150], f"report at {commit()}; cells run on {'; '.join(devices) or '-'}"]
+    lines = [command[i : i + 150] for i in range(0, len(command), 150)]
+    footer = [*lines, f"report at {commit()}; cells run on {'; '.join(devices) or '-'}"]
     png = out / "ablations.png"
     write_png(png, figure(found, names, args.objects, footer))
     return md, png

@@ -61,3 +61,18 @@ def test_command_writes_one_panel_per_column_and_refuses_a_bad_run(tmp_path, cap
     assert "no column 'spl'" in capsys.readouterr().err and not (tmp_path / "x.png").exists()
     with pytest.raises(SystemExit):
         curves.main(["--run", "no-equals-sign", "--y", "success", "--out", str(out)])
+
+
+def test_xticks_mark_only_the_given_values():
+    x = np.arange(5.0)
+    s = [Series("flat", x, np.zeros(5))]
+    pw = 300 - curves.MARGIN_LEFT - curves.MARGIN_RIGHT
+    col = curves.MARGIN_LEFT + round(2 / 4 * pw)  # where x = 2 lands
+    plot = slice(curves.MARGIN_TOP + 5, 200 - curves.MARGIN_BOTTOM - 5)
+
+    def grey_in_column(img):
+        return int(np.all(img[plot, col] == 210, axis=-1).sum())
+
+    assert grey_in_column(draw_lines(s, size=(300, 200), ylim=(-1, 1))) > 50  # a tick at 2 by default
+    # only the horizontal grid lines cross it now
+    assert grey_in_column(draw_lines(s, size=(300, 200), ylim=(-1, 1), xticks=[0, 4])) <= 5

@@ -182,7 +182,7 @@ def test_evaluate_command_runs_htp_and_is_deterministic(tmp_path, capsys):
 class AlwaysDelegate:
     """An agent that hands every step to the object-nav policy (whose sampling is keyed by episode index)."""
 
-    def reset(self, colours):
+    def reset(self, colours, seed=None):
         pass
 
     def step(self, obs):

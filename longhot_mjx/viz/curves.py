@@ -84,8 +84,10 @@ def draw_lines(
     ylabel: str = "",
     size: tuple[int, int] = (560, 400),
     ylim: tuple[float, float] | None = None,
+    xticks: Sequence[float] | None = None,
 ) -> np.ndarray:
-    """uint8 RGB (H, W, 3) picture of `series` on one pair of axes; `size` is (width, height) in pixels."""
+    """uint8 RGB (H, W, 3) picture of `series` on one pair of axes; `size` is (width, height) in pixels;
+    `xticks` the x values to mark (default: about five round values)."""
     if not series:
         raise ValueError("draw_lines needs at least one series")
     w, h = size
@@ -114,7 +116,7 @@ def draw_lines(
         ((u, v),) = px([x0], [t])
         cv2.line(img, (MARGIN_LEFT, v), (MARGIN_LEFT + pw, v), grey, 1)
         cv2.putText(img, _tick_text(t), (4, v + 4), FONT, 0.4, black, 1, cv2.LINE_AA)
-    for t in _nice_ticks(x0, x1):
+    for t in _nice_ticks(x0, x1) if xticks is None else xticks:
         ((u, v),) = px([t], [y0])
         cv2.line(img, (u, MARGIN_TOP), (u, MARGIN_TOP + ph), grey, 1)
         cv2.putText(img, _tick_text(t), (u - 12, MARGIN_TOP + ph + 16), FONT, 0.4, black, 1, cv2.LINE_AA)
