@@ -418,6 +418,18 @@ CASES: list[Case] = [
     C("evaluate", "--exploration for HTP-NearestFrontier", ["evaluate", "--method", "htp-nearest-frontier-oracle-closeness-colour-nav", "--episodes-file", "{S}/eps.json.gz", "--workers", "1", "--out", "{W}/o", "--exploration", "{S}/exploration_cpu"], "does not take --exploration"),
     C("evaluate", "HTP-CNN with the F_O checkpoint as F_E", ["evaluate", "--method", "htp-cnn-oracle-closeness-colour-nav", "--episodes-file", "{S}/eps.json.gz", "--workers", "1", "--out", "{W}/o", "--exploration", "{S}/closeness_cpu"], "not 'exploration'"),
     C("evaluate", "HTP-CNN with a missing F_E folder", ["evaluate", "--method", "htp-cnn-oracle-closeness-colour-nav", "--episodes-file", "{S}/eps.json.gz", "--workers", "1", "--out", "{W}/o", "--exploration", "{W}/none"], "no checkpoint folder there"),
+    # -- evaluate: HTP agent overrides (--set htp.KEY=VALUE, the ablations' switches among them)
+    *[
+        C("evaluate", f"--set {text}", ["evaluate", "--method", "htp-nearest-frontier-oracle-closeness-colour-nav", "--episodes-file", "{S}/eps.json.gz", "--workers", "1", "--out", "{W}/o", "--set", text], named)
+        for text, named in [
+            ("htp.graph_mem=false", "unknown key 'htp.graph_mem'"),
+            ("htp.random_nav_fraction=1.5", "htp.random_nav_fraction"),
+            ("htp.random_closeness=yes please", "htp.random_closeness"),
+            ("htp.sweep_radius=-2", "htp.sweep_radius"),
+            ("htp.graph.num_directions=x", "htp.graph.num_directions"),
+        ]
+    ],
+    C("evaluate", "--set htp.KEY for a flat method", [*EVO, "--set", "htp.wander=false"], "not an HTP variant"),
     # -- evaluate: where metrics.json goes
     C("evaluate", "--out is a file", [*EV, "--out", "{W}/f"], "is a file", file("f")),
     C("evaluate", "--out below a file", [*EV, "--out", "{W}/f/o"], "is a file", file("f")),
