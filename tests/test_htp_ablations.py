@@ -24,7 +24,9 @@ from longhot_mjx.agents.htp.ablations import (
     episode_rng,
 )
 from longhot_mjx.agents.htp.agent import DELEGATE, HTPAgent, HTPConfig, HTPObservation
+from longhot_mjx.agents.htp.astar import MOVING, REACHED
 from longhot_mjx.agents.htp.controller import NUM_OBJECTS
+from longhot_mjx.agents.htp.frontiers import FrontierSet
 from longhot_mjx.agents.htp.graph import GraphConfig, TopologicalGraph
 from longhot_mjx.agents.htp.weighting import EXPLORATION_SLOT, FrameExplorationScores, slot_table
 from longhot_mjx.env.config import DROP, FORWARD, PICKUP, TURN_LEFT, TURN_RIGHT, EnvConfig
@@ -175,6 +177,88 @@ def test_undither_off_keeps_the_controllers_turns():
         agent._decide = decide
         acts = [agent.step(_obs(np.zeros(3))).action for _ in range(3)]
         assert acts == [TURN_LEFT, TURN_RIGHT, third]
+
+
+def _frontiers(points, parents) -> FrontierSet:
+    """A hand-made `FrontierSet` (reachable points; the explore module reads no cells of them here)."""
+    n = len(points)
+    pts = np.asarray(points, np.float64)
+    return FrontierSet(
+        cells=np.zeros((n, 2), np.int64),
+        owner=np.arange(n),
+        sizes=np.ones(n, np.int64),
+        centroids=pts,
+        points=pts,
+        point_cells=np.zeros((n, 2), np.int64),
+        reachable=np.ones(n, bool),
+        parents=np.asarray(parents, np.int64),
+        window=None,
+    )
+
+
+def _rigged_explorer(agent: HTPAgent, monkeypatch, fs: FrontierSet, scores, status=MOVING):
+    """The agent's explorer seeing the frontiers `fs` scored `scores`, its A* answering `status`."""
+    import longhot_mjx.agents.htp.explore as explore
+
+    monkeypatch.setattr(explore, "detect_frontiers", lambda *a: None)
+    agent.tracker.update = lambda *a: fs
+    agent.explorer.scorer = lambda frontiers, xy: np.asarray(scores, np.float64)[: len(frontiers)]
+    agent.controller.step = lambda *a, **k: SimpleNamespace(status=status, action=FORWARD, waypoint=None)
+    return agent.explorer
+
+
+def test_revisit_off_sweeps_instead_of_going_back_to_a_far_sighting():
+    for revisit in (True, False):
+        agent = _agent(revisit_when_explored=revisit)
+        agent.explorer.explore = lambda *a, **k: None  # no frontier left
+        agent.explorer.sweep = lambda obs, pose, info, **k: info.update(mode="sweep") or TURN_RIGHT
+        d = agent.step(_obs(np.zeros(3), {RED: 0.3}))  # red seen only from afar (below F_O^th)
+        if revisit:
+            assert agent.tasks.pick.revisit and d.info["target"] == RED and d.info["mode"] != "sweep"
+        else:
+            assert agent.tasks.pick is None and d.info["mode"] == "sweep" and d.action == TURN_RIGHT
+
+
+def test_sweep_off_never_drives_to_unvisited_places():
+    for radius, expect in ((3.0, "sweep"), (None, None)):
+        agent = _agent(sweep_radius=radius)
+        _walk(agent, 3)  # a free view 5 m ahead: places farther than 3 m from the one node
+        info = {}
+        action = agent.explorer.sweep(_obs(np.zeros(3)), np.zeros(3), info)
+        assert info.get("mode") == expect and (action is None) == (radius is None)
+
+
+def test_look_around_off_gives_a_reached_frontier_up_at_once(monkeypatch):
+    for steps in (12, 0):
+        agent = _agent(look_around_steps=steps)
+        ex = _rigged_explorer(agent, monkeypatch, _frontiers([[2.0, 0.0]], [0]), [-2.0], status=REACHED)
+        ex.state.frontier_goal = np.array([2.0, 0.0])
+        info = {}
+        action = ex._drive(_obs(np.zeros(3)), np.zeros(3), 0, info)
+        if steps:
+            assert action == TURN_LEFT and info["mode"] == "look_around" and not ex.state.blacklist
+        else:
+            assert action is None and len(ex.state.blacklist) == 1 and ex.state.frontier_goal is None
+
+
+def test_switch_margin_zero_takes_any_nearer_frontier(monkeypatch):
+    for margin, kept in ((1.0, True), (0.0, False)):
+        agent = _agent(frontier_switch_margin=margin)
+        fs = _frontiers([[2.0, 0.0], [0.0, 2.5]], [0, 3])
+        ex = _rigged_explorer(agent, monkeypatch, fs, [-2.0, -2.5])  # the new one 0.5 m nearer
+        ex.state.frontier_goal = np.array([0.0, 2.5])
+        ex.state.since_select = agent.config.frontier_every  # score again now
+        ex.explore(_obs(np.zeros(3)), np.zeros(3), 0, {})
+        assert np.allclose(ex.state.frontier_goal, [0.0, 2.5] if kept else [2.0, 0.0])
+
+
+def test_representatives_let_one_frontier_per_node_direction_compete(monkeypatch):
+    fs = _frontiers([[2.0, 0.0], [2.2, 0.2], [2.4, 0.4], [0.0, 3.0]], [5, 5, 5, 8])
+    for candidates, finite in (("all", [0, 1, 2, 3]), ("representatives", [1, 3])):
+        agent = _agent(frontier_candidates=candidates)
+        ex = _rigged_explorer(agent, monkeypatch, fs, [-1.0, -2.0, -3.0, -4.0])
+        scores = ex._frontier_scores(fs, np.zeros(2))
+        assert np.flatnonzero(np.isfinite(scores)).tolist() == finite
 
 
 # -- --set htp.KEY=VALUE and a run ----------------------------------------------------------------------
