@@ -137,7 +137,22 @@ def draw_lines(
         if len(pts) <= 12:
             for p in pts:
                 cv2.circle(img, tuple(int(c) for c in p), 3, colour, -1, cv2.LINE_AA)
-        ly = MARGIN_TOP + 14 + 16 * i
+    # The legend last, on a white box, so that no line runs through its labels.
+    width = max(cv2.getTextSize(s.label, FONT, 0.4, 1)[0][0] for s in series)
+    box_right = min(MARGIN_LEFT + pw - 2, MARGIN_LEFT + 40 + width)
+    cv2.rectangle(
+        img,
+        (MARGIN_LEFT + 3, MARGIN_TOP + 3),
+        (box_right, MARGIN_TOP + 8 + 16 * len(series)),
+        (255, 255, 255),
+        -1,
+    )
+    cv2.rectangle(
+        img, (MARGIN_LEFT + 3, MARGIN_TOP + 3), (box_right, MARGIN_TOP + 8 + 16 * len(series)), grey, 1
+    )
+    for i, s in enumerate(series):
+        colour = PALETTE[i % len(PALETTE)]
+        ly = MARGIN_TOP + 18 + 16 * i
         cv2.line(img, (MARGIN_LEFT + 8, ly - 4), (MARGIN_LEFT + 28, ly - 4), colour, 2)
         cv2.putText(img, s.label, (MARGIN_LEFT + 34, ly), FONT, 0.4, black, 1, cv2.LINE_AA)
     cv2.putText(img, title, (MARGIN_LEFT, 24), FONT, 0.5, black, 1, cv2.LINE_AA)
