@@ -105,6 +105,9 @@ def draw_lines(
     if y1 <= y0:
         y0, y1 = y0 - 0.5, y1 + 0.5
     pw, ph = w - MARGIN_LEFT - MARGIN_RIGHT, h - MARGIN_TOP - MARGIN_BOTTOM
+    if ylim is None:  # headroom above the data for the legend's box
+        legend_h = 12 + 16 * len(series)
+        y1 = y1 + (y1 - y0) * legend_h / max(ph - legend_h, 1)
 
     def px(x, y):
         u = MARGIN_LEFT + (np.asarray(x, float) - x0) / (x1 - x0) * pw
@@ -244,7 +247,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     cmd = "python -m longhot_mjx.viz.curves " + " ".join(argv if argv is not None else sys.argv[1:])
-    write_png(args.out, with_footer(img, [cmd[:160], f"commit {commit()}, {device()}"]))
+    chars = img.shape[1] // 6  # about 6 pixels per character of the footer's font
+    lines = [cmd[i : i + chars] for i in range(0, len(cmd), chars)]
+    write_png(args.out, with_footer(img, [*lines, f"commit {commit()}, {device()}"]))
     print(f"wrote {args.out}")
     return 0
 
