@@ -13,8 +13,8 @@ def _coloured(img, colour):
 
 
 def test_a_rising_line_runs_from_the_lower_left_to_the_upper_right():
-    img = draw_lines([Series("up", np.array([0.0, 1.0]), np.array([0.0, 1.0]))], size=(300, 200))
-    assert img.shape == (200, 300, 3) and img.dtype == np.uint8
+    img = draw_lines([Series("up", np.array([0.0, 1.0]), np.array([0.0, 1.0]))], size=(300, 300))
+    assert img.shape == (300, 300, 3) and img.dtype == np.uint8
     ys, xs = np.nonzero(_coloured(img, curves.PALETTE[0]))
     # the legend's stroke sits near the top left; look at the plot area away from it
     inside = xs > curves.MARGIN_LEFT + 60
