@@ -15,7 +15,13 @@ import pytest
 from longhot_mjx.agents.networks import NUM_ACTIONS_OF_KIND, NetworkConfig, random_params
 from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.errors import CheckpointError
-from longhot_mjx.training.checkpoint import LoadedPolicy, load_policy, load_train_state, save_checkpoint
+from longhot_mjx.training.checkpoint import (
+    LoadedPolicy,
+    load_policy,
+    load_train_state,
+    read_checkpoint_info,
+    save_checkpoint,
+)
 from longhot_mjx.training.ppo import TrainConfig, make_optimizer
 from test_networks import random_obs
 
@@ -244,11 +250,11 @@ def test_checkpoint_written_on_other_devices_loads_here(saved, tmp_path):
 
 @pytest.mark.parametrize("name", ["nomap", "oraclemap_occ", "oraclemap_occ_obj"])
 def test_shipped_transport_policies_load_and_read_their_inputs(name):
-    """Each shipped flat policy loads from its folder alone (policy only, the paper's ~40M steps), acts on
-    observations of its env's shapes, and its GRU state depends on every input it was trained with: the
-    RGB-D view, and for the OracleMap agents each of their map channels."""
+    """Each shipped flat policy loads from its folder alone (policy only; 39.8M env steps, the retrained
+    Occ+Obj 23.1M), acts on observations of its env's shapes, and its GRU state depends on every input it was
+    trained with: the RGB-D view, and for the OracleMap agents each of their map channels."""
     pol = load_policy(Path(__file__).resolve().parents[1] / "checkpoints" / name)
-    assert pol.info.agent == name and not pol.info.resumable and pol.info.env_steps >= 39_000_000
+    assert pol.info.agent == name and not pol.info.resumable and pol.info.env_steps >= 20_000_000
     obs = jax.tree.map(lambda x: x[0], random_obs(name, pol.info.env_config, 1, 4, seed=2))
     carry, resets = pol.initial_carry(4), jnp.ones(4, bool)
     actions, state = pol.act(carry, obs, resets, jax.random.PRNGKey(0), greedy=True)
@@ -261,6 +267,19 @@ def test_shipped_transport_policies_load_and_read_their_inputs(name):
     for what, (key, value) in changed.items():
         _, state2 = pol.act(carry, dict(obs, **{key: value}), resets, jax.random.PRNGKey(0), greedy=True)
         assert float(jnp.max(jnp.abs(state2 - state))) > 1e-3, f"{name}'s state ignores its {what}"
+
+
+def test_shipped_checkpoints_stay_small():
+    """Every shipped checkpoint together stays under 40 MB (policy only; NoMap and Occ+Obj as float16, whose
+    evaluations are in results/standard/, NoMap's beside its float32 original on the same 200 episodes)."""
+    root = Path(__file__).resolve().parents[1] / "checkpoints"
+    total = sum(f.stat().st_size for f in root.rglob("*") if f.is_file())
+    assert total <= 40_000_000, f"checkpoints/ holds {total / 1e6:.1f} MB"
+    assert {n: read_checkpoint_info(root / n).params_dtype for n in ("nomap", "oraclemap_occ_obj")} == {
+        "nomap": "float16",
+        "oraclemap_occ_obj": "float16",
+    }
+    assert not any(read_checkpoint_info(root / n).resumable for n in ("nomap", "oraclemap_occ", "objectnav"))
 
 
 def test_float16_export_halves_the_size_and_keeps_the_policy(saved, tmp_path):
