@@ -12,6 +12,9 @@ Host-only. Methods (the registry's ``htp`` family, `evaluation.registry`), by th
   htp-cnn                                           as htp-nearest-frontier, and weighted frontier
                                                     exploration by F_E's scores (--exploration)
   htp-cnn-oracle-closeness-colour-nav               F_E only
+  htp-gcn, htp-gcn-oracle-closeness-colour-nav      as htp-cnn*, with the F_E GCN's Q-values over the graph
+                                                    (an HTP-GCN checkpoint, carrying its F_A, as
+                                                    --exploration)
 
 Every method's step also computes the colour detections of `evaluation.htp_step`: the colour object-nav
 steers by them, and every agent uses them to keep the task's objects passable on its planning map
@@ -93,6 +96,7 @@ def evaluate_htp_pool(
     stats: RunStats | None = None,
     processes: int = 0,
     index_offset: int = 0,
+    local_agents: LocalAgents | None = None,
 ) -> list[dict[str, Any]]:
     """Per-episode records (as `evaluation.evaluate.evaluate_pool`'s) of HTP method `method` on `pool`.
 
@@ -106,6 +110,9 @@ def evaluate_htp_pool(
         depend on it.
       index_offset: pool episode ``e`` is episode ``index_offset + e`` of the evaluation (keys its
         object-nav sampling), for a pool that holds a later part of the evaluated episodes.
+      local_agents: the agents of the slots, made by the caller (e.g. HTP-GCN's Q-learning collection,
+        whose agents record their decisions); at least ``min(batch_size, pool.size)`` slots, in this
+        process (not with `processes`).
     """
     if pool.num_objects != config.num_objects:
         raise ConfigError(
@@ -117,15 +124,20 @@ def evaluate_htp_pool(
         raise ConfigError(f"processes must be >= 0, got {processes}")
     setup = setup or make_setup(method, config, checkpoint, closeness, exploration=exploration)
     htp_config = htp_config or htp_config_for(config)
-    colour_nav, cnn = setup.method.colour_nav, setup.method.needs_exploration
+    colour_nav, scores = setup.method.colour_nav, setup.scores
     b = min(batch_size, pool.size)
     stats = stats if stats is not None else RunStats()
+    if local_agents is not None:
+        if processes:
+            raise ConfigError("local_agents live in this process: not with processes")
+        if not set(range(b)) <= set(local_agents.agents):
+            raise ConfigError(f"local_agents must hold the slots 0..{b - 1}")
     if processes == 0:
         return _run(
             pool,
             setup.spec,
             setup.params,
-            LocalAgents(range(b), htp_config, colour_nav, cnn),
+            local_agents or LocalAgents(range(b), htp_config, colour_nav, scores),
             None,
             b,
             groups,
@@ -134,7 +146,7 @@ def evaluate_htp_pool(
             index_offset,
         )
     p = min(processes, b)
-    workers = AgentWorkers([range(w, b, p) for w in range(p)], htp_config, colour_nav, cnn)
+    workers = AgentWorkers([range(w, b, p) for w in range(p)], htp_config, colour_nav, scores)
     try:
         return _run(pool, setup.spec, setup.params, None, workers, b, groups, seed, stats, index_offset)
     finally:

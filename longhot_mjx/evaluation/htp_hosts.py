@@ -15,19 +15,20 @@ import os
 import queue
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import cv2
 import numpy as np
 
 from longhot_mjx.agents.htp.agent import ColourObjectNav, HTPAgent, HTPConfig, HTPObservation
-from longhot_mjx.agents.htp.weighting import FrameExplorationScores
+from longhot_mjx.agents.htp.weighting import ExplorationScores, FrameExplorationScores
 
 
 def host_observation(out: dict[str, np.ndarray], j: int) -> HTPObservation:
     """The `HTPObservation` of row `j` of a batch step's host outputs (`evaluation.htp_step.HOST_KEYS`)."""
     det = out.get("detections")
     fe = out.get("exploration")
+    z = out.get("latent")
     return HTPObservation(
         depth=out["depth"][j],
         odometry=out["odometry"][j],
@@ -37,21 +38,41 @@ def host_observation(out: dict[str, np.ndarray], j: int) -> HTPObservation:
         collided=bool(out["collided"][j]),
         detections=None if det is None else det[j],
         exploration=None if fe is None else fe[j],
+        latent=None if z is None else z[j],
     )
 
 
-OBS_KEYS = ("depth", "odometry", "hand", "goal_state", "closeness", "collided", "detections", "exploration")
+OBS_KEYS = (
+    "depth",
+    "odometry",
+    "hand",
+    "goal_state",
+    "closeness",
+    "collided",
+    "detections",
+    "exploration",
+    "latent",
+)
 #: Seconds between liveness checks of the agent processes while waiting for their decisions.
 _POLL_SECONDS = 1.0
 
 Decisions = list[tuple[int, int, bool]]  # (action, nav_target, nav_reset) per slot of a job
 
 
-def make_agent(htp_config: HTPConfig, colour_nav: bool, cnn: bool = False) -> HTPAgent:
+#: A picklable factory of one agent's exploration-score source (`evaluation.htp_setup.HTPSetup.scores`);
+#: True stands for HTP-CNN's `FrameExplorationScores`, None / False for NearestFrontier.
+Scores = Callable[[], ExplorationScores] | bool | None
+
+
+def make_agent(htp_config: HTPConfig, colour_nav: bool, scores: Scores = None) -> HTPAgent:
     """One world's `HTPAgent`: colour object-nav, or delegation to the batch step's object-nav policy;
-    with `cnn`, weighted frontier exploration by the frames' F_E scores (HTP-CNN)."""
+    with `scores`, weighted frontier exploration by the source it makes (HTP-CNN, HTP-GCN)."""
     nav = ColourObjectNav(htp_config.min_detection_pixels) if colour_nav else None
-    return HTPAgent(htp_config, nav, FrameExplorationScores() if cnn else None)
+    if scores is True:
+        source: ExplorationScores | None = FrameExplorationScores()
+    else:
+        source = scores() if callable(scores) else None
+    return HTPAgent(htp_config, nav, source)
 
 
 def _step_agents(agents: dict[int, HTPAgent], slots: Sequence[int], obs: dict[str, np.ndarray]) -> Decisions:
@@ -66,9 +87,17 @@ class LocalAgents:
     """The agents of some slots in this process. `submit` queues a job (slots and their observations),
     `run_one` steps the oldest queued job and returns its slots and decisions."""
 
-    def __init__(self, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool, cnn: bool = False):
-        self.agents = {int(s): make_agent(htp_config, colour_nav, cnn) for s in slots}
+    def __init__(self, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool, scores: Scores = None):
+        self.agents = {int(s): make_agent(htp_config, colour_nav, scores) for s in slots}
         self._jobs: deque[tuple[np.ndarray, dict[str, np.ndarray]]] = deque()
+
+    @classmethod
+    def of(cls, agents: dict[int, HTPAgent]) -> LocalAgents:
+        """Hosts for agents made by the caller (slot -> agent)."""
+        host = cls.__new__(cls)
+        host.agents = {int(s): a for s, a in agents.items()}
+        host._jobs = deque()
+        return host
 
     def reset(self, slot: int, colours: np.ndarray) -> None:
         self.agents[int(slot)].reset(colours)
@@ -86,7 +115,7 @@ class LocalAgents:
 
 
 def _agent_process(
-    inbox, outbox, worker: int, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool, cnn: bool
+    inbox, outbox, worker: int, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool, scores: Scores
 ):
     """A worker process holding the agents of `slots` (see `ProcessAgents`): steps each job of `inbox`
     and puts ``("ok", worker, (slots, decisions), busy seconds)`` on `outbox`."""
@@ -95,7 +124,7 @@ def _agent_process(
     # One thread each: the agent processes already fill the cores, and OpenCV's pool of one thread per
     # core in every one of them would contend for the cores on the map operations.
     cv2.setNumThreads(1)
-    agents = LocalAgents(slots, htp_config, colour_nav, cnn)
+    agents = LocalAgents(slots, htp_config, colour_nav, scores)
     outbox.put(("ready", worker, None, 0.0))
     while True:
         msg = inbox.get()
@@ -125,12 +154,12 @@ class ProcessAgents:
         slots: Sequence[int],
         htp_config: HTPConfig,
         colour_nav: bool,
-        cnn: bool = False,
+        scores: Scores = None,
     ):
         self._inbox = ctx.Queue()
         self._proc = ctx.Process(
             target=_agent_process,
-            args=(self._inbox, outbox, worker, list(map(int, slots)), htp_config, colour_nav, cnn),
+            args=(self._inbox, outbox, worker, list(map(int, slots)), htp_config, colour_nav, scores),
             daemon=True,
         )
         self._proc.start()
@@ -183,7 +212,11 @@ class AgentWorkers:
     """The agent processes and their shared queue of decisions."""
 
     def __init__(
-        self, slot_sets: Sequence[Sequence[int]], htp_config: HTPConfig, colour_nav: bool, cnn: bool = False
+        self,
+        slot_sets: Sequence[Sequence[int]],
+        htp_config: HTPConfig,
+        colour_nav: bool,
+        scores: Scores = None,
     ):
         import multiprocessing
 
@@ -193,7 +226,9 @@ class AgentWorkers:
         try:
             with _single_threaded_children():
                 for w, slots in enumerate(slot_sets):
-                    self.procs.append(ProcessAgents(ctx, self._outbox, w, slots, htp_config, colour_nav, cnn))
+                    self.procs.append(
+                        ProcessAgents(ctx, self._outbox, w, slots, htp_config, colour_nav, scores)
+                    )
             for _ in self.procs:
                 status, _, _, _ = self._get(timeout=None)
                 if status != "ready":

@@ -2,14 +2,16 @@
 
 Host-only. `make_setup` loads what HTP method `name` (the registry's ``htp`` family, `evaluation.registry`)
 needs on the device: the F_O closeness network unless the method uses the oracle closeness, the
-object-nav policy unless it uses the colour object-nav, and HTP-CNN's F_E network; each must have been
-trained on the images the evaluation renders. `htp_config_for` is the default `HTPConfig` with the task's
-hand capacity and motion.
+object-nav policy unless it uses the colour object-nav, HTP-CNN's F_E network, or HTP-GCN's F_E GCN with
+the F_A encoder it carries (the step then encodes every frame); each must have been trained on the images
+the evaluation renders. ``HTPSetup.scores`` makes each agent's exploration-score source. `htp_config_for`
+is the default `HTPConfig` with the task's hand capacity and motion.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import Any
 
 from longhot_mjx.agents.htp.agent import HTPConfig
@@ -23,12 +25,18 @@ from longhot_mjx.evaluation.registry import htp_method
 
 @dataclasses.dataclass(frozen=True)
 class HTPSetup:
-    """What a method needs on the device (`spec`, `params`) and says about itself (`provenance`)."""
+    """What a method needs on the device (`spec`, `params`) and says about itself (`provenance`).
+
+    ``scores``: a picklable factory of each agent's `weighting.ExplorationScores` source (None:
+    NearestFrontier; `weighting.FrameExplorationScores` for HTP-CNN; `gcn_scores.GCNScoresFactory` for
+    HTP-GCN).
+    """
 
     method: HTPMethod
     spec: StepSpec
     params: dict[str, Any]
     provenance: dict[str, Any]
+    scores: Callable[[], Any] | None = None
 
 
 def make_setup(
@@ -86,7 +94,32 @@ def make_setup(
             raise ConfigError(f"method {name!r} uses the colour object-nav and takes no --checkpoint")
         prov["object_nav"] = "colour detection + A* (no checkpoint)"
     exploration_config = None
-    if method.needs_exploration:
+    autoencoder_config = None
+    scores: Callable[[], Any] | None = None
+    if method.exploration == "gcn":
+        if exploration is None:
+            raise CheckpointError(f"method {name!r} needs an HTP-GCN checkpoint folder (--exploration PATH)")
+        from longhot_mjx.agents.htp.gcn_checkpoint import load_gcn
+        from longhot_mjx.agents.htp.gcn_scores import GCNScoresFactory
+
+        gcn = load_gcn(exploration)
+        fa = gcn.autoencoder
+        if fa.config.resolution != config.resolution:
+            raise CheckpointError(
+                f"the F_A of HTP-GCN checkpoint {exploration} was trained on {fa.config.resolution}x"
+                f"{fa.config.resolution} images; the evaluation renders {config.resolution}x"
+                f"{config.resolution} (set resolution to match)"
+            )
+        autoencoder_config = fa.config
+        params["autoencoder"] = fa.params
+        scores = GCNScoresFactory(gcn.config, gcn.params)
+        prov["exploration"] = {
+            "checkpoint": str(exploration),
+            "model": "gcn",
+            "step": gcn.step,
+            "autoencoder_step": fa.step,
+        }
+    elif method.needs_exploration:
         if exploration is None:
             raise CheckpointError(f"method {name!r} needs an F_E checkpoint folder (--exploration PATH)")
         from longhot_mjx.agents.htp.exploration import load_exploration
@@ -96,6 +129,9 @@ def make_setup(
         exploration_config = fe.config
         params["exploration"] = fe.params
         prov["exploration"] = {"checkpoint": str(exploration), "step": fe.step}
+        from longhot_mjx.agents.htp.weighting import FrameExplorationScores
+
+        scores = FrameExplorationScores
     elif exploration is not None:
         raise ConfigError(f"method {name!r} explores by the nearest frontier and takes no --exploration")
     spec = StepSpec(
@@ -105,8 +141,9 @@ def make_setup(
         greedy_nav=greedy_nav,
         detections=True,  # the colour object-nav, and the objects the planner treats as passable
         exploration=exploration_config,
+        autoencoder=autoencoder_config,
     )
-    return HTPSetup(method, spec, params, prov)
+    return HTPSetup(method, spec, params, prov, scores)
 
 
 def htp_config_for(config: EnvConfig) -> HTPConfig:

@@ -13,6 +13,8 @@ world's next RGB-D once, and returns what the agents read (`HOST_KEYS`):
                                     camera-frame forward / rightward offsets (m)
   exploration float32 (B, 3)        (with an F_E network) the frame's exploration scores, right / middle /
                                     left third of the view (`agents.htp.exploration`)
+  latent      float32 (B, 32)       (with the F_A encoder) the frame's latent, HTP-GCN's node-direction
+                                    feature (`agents.htp.autoencoder.encode`)
   executed    int32   (B,)          the action each world took this step
   done, step  bool / int32 (B,)     the episode has ended; steps taken
   metrics     {name: float32 (B,)}  the episode metrics of `evaluation.evaluate.RECORD_KEYS` so far
@@ -26,7 +28,9 @@ agent sees exactly the frame that was labelled.
 
 Exploration scores (`StepSpec.exploration`): an `ExplorationConfig` means HTP-CNN's F_E network (its
 parameters in ``params["exploration"]``, `agents.htp.exploration.predict_exploration`) scores each world's
-current frame; None computes no scores.
+current frame; None computes no scores. Latents (`StepSpec.autoencoder`): an `AutoencoderConfig` means
+F_A's encoder (``params["autoencoder"]``) encodes each world's current RGB (HTP-GCN's node-direction
+features); None computes none, so only the methods that read them pay for them.
 
 Object-nav (`StepSpec.nav`): with the object-nav network (``params["nav"]``), a world whose host action is
 `agent.DELEGATE` executes the network's action for its `nav_target` slot, computed from the world's current
@@ -59,6 +63,7 @@ from brax.envs.base import State
 from flax import struct
 
 from longhot_mjx.agents.htp.agent import DELEGATE
+from longhot_mjx.agents.htp.autoencoder import Autoencoder, AutoencoderConfig
 from longhot_mjx.agents.htp.closeness import NUM_OUTPUTS, ClosenessConfig, predict
 from longhot_mjx.agents.htp.exploration import ExplorationConfig, predict_exploration
 from longhot_mjx.agents.networks import ActorCritic
@@ -109,6 +114,7 @@ class StepSpec:
       greedy_nav: take the object-nav policy's most likely action instead of sampling it.
       detections: compute the colour detections.
       exploration: the F_E network's config (HTP-CNN's exploration scores), or None (no scores).
+      autoencoder: the F_A network's config (HTP-GCN's latents of each frame), or None (no latents).
     """
 
     env: EnvConfig
@@ -119,6 +125,7 @@ class StepSpec:
     greedy_nav: bool = False
     detections: bool = False
     exploration: ExplorationConfig | None = None
+    autoencoder: AutoencoderConfig | None = None
 
     @property
     def camera(self) -> CameraConfig:
@@ -210,6 +217,9 @@ def _observe(spec: StepSpec, pool: EpisodePool, params: dict[str, Any], worlds: 
     out = {"closeness": closeness.astype(jnp.float32)}
     if spec.exploration is not None:
         out["exploration"] = predict_exploration(params["exploration"], rgb, depth, spec.exploration)
+    if spec.autoencoder is not None:
+        net = Autoencoder(spec.autoencoder)
+        out["latent"] = net.apply(params["autoencoder"], rgb, method=Autoencoder.encode).astype(jnp.float32)
     if spec.detections:
         out["detections"] = jax.vmap(lambda r, d: colour_detections(r, d, spec.camera))(rgb, depth)
     return rgb, depth, out

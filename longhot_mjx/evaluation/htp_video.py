@@ -269,7 +269,7 @@ def run_htp_episode(
     htp_config = htp_config or htp_config_for(config)
     spec, params = setup.spec, setup.params
     e = index if evaluation_index is None else int(evaluation_index)
-    agent = make_agent(htp_config, setup.method.colour_nav, setup.method.needs_exploration)
+    agent = make_agent(htp_config, setup.method.colour_nav, setup.scores)
     agent.reset(np.asarray(pool.target_color)[index])
     recorder = None
     if out_dir is not None:

@@ -9,7 +9,9 @@
    passable, as they are (docs/task.md §3) - depth alone would make an object in a doorway a wall;
 2. localises the agent on the topological graph (`graph.TopologicalGraph`, nodes 2 m apart, D = 12
    node-directions) and stores the frame's closeness scores (10 objects, `closeness.OUTPUT_NAMES`) in the
-   current node-direction's ``"closeness"`` slot, replacing what an earlier view from there stored;
+   current node-direction's ``"closeness"`` slot, replacing what an earlier view from there stored (and,
+   for an exploration source that reads them, ``uses_latents``, the frame's F_A latent in the ``"feature"``
+   slot, `node_latents.store_latent`);
 3. asks the high-level controller (`controller.high_level_action`) for the sub-task from O_h, O_g and the
    best stored closeness of every object; a sub-task other than the running one interrupts it;
 4. runs the sub-task's module:
@@ -70,6 +72,7 @@ from longhot_mjx.agents.htp.navigation import (
     ObjectNav,
     estimate_centre,
 )
+from longhot_mjx.agents.htp.node_latents import add_latent_slot, store_latent
 from longhot_mjx.agents.htp.passable import PassableObjectsMap
 from longhot_mjx.agents.htp.pickdrop import PickDropAttempt, TaskState
 from longhot_mjx.agents.htp.weighting import ExplorationScores, WeightedFrontier
@@ -101,6 +104,8 @@ class HTPAgent:
       config: `HTPConfig`.
       object_nav: the object-nav component (default `DelegatedObjectNav`, the checkpoint in the step).
       exploration: the exploration-score source of weighted frontier exploration (None: NearestFrontier).
+        A source whose ``uses_latents`` attribute is true (HTP-GCN's) makes the agent keep F_A's latents
+        at its node-directions: every observation must then carry ``latent``.
     """
 
     def __init__(
@@ -116,6 +121,9 @@ class HTPAgent:
         self.nav_map = PassableObjectsMap(self.map, cfg.object_clear_radius)
         slots = {CLOSENESS_SLOT: NUM_OBJECTS, **(exploration.slots if exploration is not None else {})}
         self.graph = TopologicalGraph(cfg.graph, slots)
+        self.latents = bool(getattr(exploration, "uses_latents", False))
+        if self.latents:
+            add_latent_slot(self.graph)
         weighted = exploration is not None
         self.tracker = FrontierTracker(cfg.graph.num_directions, segments=weighted, config=cfg.frontier)
         self.controller = PointNavController(cfg.planner, cfg.controller)
@@ -203,6 +211,10 @@ class HTPAgent:
                 self.nav_map.set_object(int(obj), estimate_centre(pose, det[obj, 1], det[obj, 2]))
         loc = self.graph.update(xy, yaw, steps.t)
         self.graph.write(CLOSENESS_SLOT, score.astype(np.float32))
+        if self.latents:
+            if obs.latent is None:
+                raise ValueError("this agent stores F_A latents: HTPObservation.latent is needed")
+            store_latent(self.graph, obs.latent)
         if self.exploration is not None:
             self.exploration.observe(self.graph, obs, loc)
         tasks.excluded &= ~(score > cfg.closeness_threshold)

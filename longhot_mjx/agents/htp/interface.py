@@ -152,6 +152,8 @@ class HTPObservation:
       exploration: float ``(3,)`` the current frame's exploration scores F_E for the right, middle and
         left thirds of the view (`exploration.RANGE_NAMES`), or None (needed by HTP-CNN,
         `weighting.FrameExplorationScores`).
+      latent: float ``(32,)`` the current frame's F_A latent (`autoencoder.encode`), or None (needed by
+        an agent that stores latents at its node-directions: HTP-GCN, `gcn_scores`).
     """
 
     depth: np.ndarray
@@ -162,6 +164,7 @@ class HTPObservation:
     collided: bool = False
     detections: np.ndarray | None = None
     exploration: np.ndarray | None = None
+    latent: np.ndarray | None = None
 
 
 @dataclasses.dataclass(frozen=True)
