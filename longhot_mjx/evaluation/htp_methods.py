@@ -14,14 +14,16 @@ from typing import Literal
 class HTPMethod:
     """An HTP variant: where its closeness, its object-nav actions and its exploration come from.
 
-    ``exploration``: ``nearest_frontier`` (the shortest path) or ``cnn`` (weighted frontier exploration by
-    the F_E CNN's scores, an F_E checkpoint given by --exploration).
+    ``exploration``: ``nearest_frontier`` (the shortest path), ``cnn`` (weighted frontier exploration by
+    the F_E CNN's scores, an F_E checkpoint given by --exploration) or ``gcn`` (by the Q-values of the
+    F_E GCN over the graph, with F_A's latents at the node-directions: an HTP-GCN checkpoint, which
+    carries its F_A, given by --exploration).
     """
 
     name: str
     oracle_closeness: bool
     colour_nav: bool
-    exploration: Literal["nearest_frontier", "cnn"] = "nearest_frontier"
+    exploration: Literal["nearest_frontier", "cnn", "gcn"] = "nearest_frontier"
 
     @property
     def needs_checkpoint(self) -> bool:
@@ -36,7 +38,7 @@ class HTPMethod:
     @property
     def needs_exploration(self) -> bool:
         """The F_E checkpoint (--exploration) is needed."""
-        return self.exploration == "cnn"
+        return self.exploration in ("cnn", "gcn")
 
 
 __all__ = ["HTPMethod"]

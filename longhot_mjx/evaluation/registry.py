@@ -48,7 +48,8 @@ class Method:
       description: one line for ``--help`` and the README.
       agent_kind: the `agents.kinds` kind of its ``--checkpoint`` (None: it takes none).
       needs_closeness: it reads an F_O checkpoint (``--closeness``).
-      needs_exploration: it reads an F_E checkpoint (``--exploration``, HTP-CNN's exploration scores).
+      needs_exploration: it reads an F_E checkpoint (``--exploration``: HTP-CNN's CNN, or HTP-GCN's GCN
+        with its F_A).
       default_checkpoint, default_closeness, default_exploration: the shipped checkpoints it uses when the
         flag is not given, as folder names under the repository's ``checkpoints/``.
       build: a function returning the family's object: for ``flat`` a policy factory
@@ -206,11 +207,12 @@ def _multion_scripted() -> Any:
     return multion_scripted_policy
 
 
-def _htp(name: str, oracle_closeness: bool, colour_nav: bool, cnn: bool = False) -> Callable[[], Any]:
+def _htp(
+    name: str, oracle_closeness: bool, colour_nav: bool, exploration: str = "nearest_frontier"
+) -> Callable[[], Any]:
     def build() -> Any:
         from longhot_mjx.evaluation.htp_methods import HTPMethod
 
-        exploration = "cnn" if cnn else "nearest_frontier"
         return HTPMethod(
             name, oracle_closeness=oracle_closeness, colour_nav=colour_nav, exploration=exploration
         )
@@ -307,7 +309,36 @@ for _suffix, _oracle, _colour, _what in (
             default_checkpoint=None if _colour else "objectnav",
             default_closeness=None if _oracle else "closeness_cpu",
             default_exploration="exploration_cpu",
-            build=_htp(f"htp-cnn{_suffix}", _oracle, _colour, cnn=True),
+            build=_htp(f"htp-cnn{_suffix}", _oracle, _colour, "cnn"),
+        )
+    )
+for _suffix, _oracle, _colour, _what in (
+    (
+        "",
+        False,
+        False,
+        "HTP-GCN: weighted frontier exploration by F_E (GCN Q-values over the graph of F_A "
+        "latents), F_O and the PPO object-nav",
+    ),
+    (
+        "-oracle-closeness-colour-nav",
+        True,
+        True,
+        "HTP-GCN with F_O's ground-truth labels and colour object-nav",
+    ),
+):
+    register_method(
+        Method(
+            f"htp-gcn{_suffix}",
+            "htp",
+            _what,
+            agent_kind=None if _colour else "objectnav",
+            needs_closeness=not _oracle,
+            needs_exploration=True,
+            default_checkpoint=None if _colour else "objectnav",
+            default_closeness=None if _oracle else "closeness_cpu",
+            default_exploration="gcn_cpu",
+            build=_htp(f"htp-gcn{_suffix}", _oracle, _colour, "gcn"),
         )
     )
 # MultiON m-ON (docs/task.md §9): the same families on the MultiON task (`evaluation.multion`).
