@@ -270,11 +270,12 @@ def test_shipped_transport_policies_load_and_read_their_inputs(name):
 
 
 def test_shipped_checkpoints_stay_small():
-    """Every shipped checkpoint together stays under 40 MB (policy only; NoMap and Occ+Obj as float16, whose
-    evaluations are in results/standard/, NoMap's beside its float32 original on the same 200 episodes)."""
+    """Every shipped checkpoint together stays under 40 MiB, the 40M of ``du -h`` (policy only; NoMap and
+    Occ+Obj as float16, whose evaluations are in results/standard/, NoMap's beside its float32 original on
+    the same 200 episodes)."""
     root = Path(__file__).resolve().parents[1] / "checkpoints"
     total = sum(f.stat().st_size for f in root.rglob("*") if f.is_file())
-    assert total <= 40_000_000, f"checkpoints/ holds {total / 1e6:.1f} MB"
+    assert total <= 40 * 2**20, f"checkpoints/ holds {total / 2**20:.1f} MiB"
     assert {n: read_checkpoint_info(root / n).params_dtype for n in ("nomap", "oraclemap_occ_obj")} == {
         "nomap": "float16",
         "oraclemap_occ_obj": "float16",
