@@ -1,0 +1,45 @@
+#!/bin/bash
+# Regenerate the markdown tables of results/ from their metrics.json files and the intros in results/intros/
+# (python -m longhot_mjx.evaluation.report for each table). A row whose metrics.json is absent is left out,
+# with a line saying so. Usage: bash scripts/tables.sh   (from the repository root; host only, seconds)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+table() {  # table OUT TITLE INTRO LABEL=PATH...
+  local out=$1 title=$2 intro=$3; shift 3
+  local rows=()
+  for spec in "$@"; do
+    if [ -f "${spec#*=}" ]; then rows+=("$spec"); else echo "$out: no ${spec#*=}, row '${spec%%=*}' left out"; fi
+  done
+  python -m longhot_mjx.evaluation.report --out "$out" --title "$title" --intro "$(cat "$intro")" "${rows[@]}"
+}
+R=results/standard
+table results/standard_long_hot.md "Standard Long-HOT (default test episodes, K = 4)" results/intros/standard_long_hot.md \
+  "Scripted (privileged)=$R/scripted/metrics.json" \
+  "HTP-NearestFrontier, oracle closeness, colour object-nav=$R/htp_nf_oracle_closeness_colour_nav/metrics.json" \
+  "HTP-NearestFrontier, F_O (CPU, 25 min), colour object-nav=$R/htp_nf_learned_closeness_colour_nav/metrics.json" \
+  "HTP-NearestFrontier, F_O (CPU, 25 min), PPO object-nav (paper 52)=$R/htp_nf/metrics.json" \
+  "HTP-CNN, F_E and F_O (CPU, 25 min each), PPO object-nav (paper 56)=$R/htp_cnn/metrics.json" \
+  "HTP-GCN, F_E-GCN (CPU), F_A and F_O (CPU), PPO object-nav (paper 59)=$R/htp_gcn/metrics.json" \
+  "NoMap (PPO, 39.8M steps, float16) (paper 43)=$R/nomap/metrics.json" \
+  "OracleMap (Occ) (PPO, 39.8M steps) (paper 56)=$R/oraclemap_occ/metrics.json" \
+  "OracleMap (Occ+Obj) (PPO recipe, 23.1M steps) (paper 92)=$R/oraclemap_occ_obj/metrics.json"
+L=results/large
+table results/large_long_hot.md "Large Long-HOT (large-scene episodes, K = 4)" results/intros/large_long_hot.md \
+  "Scripted (privileged), default=$L/scripted_default/metrics.json" \
+  "Scripted (privileged), hard=$L/scripted_hard/metrics.json" \
+  "Scripted (privileged), harder=$L/scripted_harder/metrics.json" \
+  "HTP-NearestFrontier, F_O (CPU, 25 min), colour object-nav, default=$L/htp_nf_learned_closeness_colour_nav_default/metrics.json" \
+  "HTP-NearestFrontier, F_O (CPU, 25 min), colour object-nav, hard=$L/htp_nf_learned_closeness_colour_nav_hard/metrics.json" \
+  "HTP-NearestFrontier, F_O (CPU, 25 min), colour object-nav, harder=$L/htp_nf_learned_closeness_colour_nav_harder/metrics.json" \
+  "HTP-NearestFrontier, F_O (CPU, 25 min), PPO object-nav, default (paper 41)=$L/htp_nf_default/metrics.json" \
+  "HTP-NearestFrontier, F_O (CPU, 25 min), PPO object-nav, hard (paper 22)=$L/htp_nf_hard/metrics.json" \
+  "HTP-NearestFrontier, F_O (CPU, 25 min), PPO object-nav, harder (paper 15)=$L/htp_nf_harder/metrics.json" \
+  "OracleMap (Occ+Obj) (PPO recipe, 23.1M steps), default (paper 85)=$L/oraclemap_occ_obj_default/metrics.json" \
+  "OracleMap (Occ+Obj) (PPO recipe, 23.1M steps), hard (paper 46)=$L/oraclemap_occ_obj_hard/metrics.json" \
+  "OracleMap (Occ+Obj) (PPO recipe, 23.1M steps), harder (paper 26)=$L/oraclemap_occ_obj_harder/metrics.json"
+table results/standard_early_termination.md "Early termination (default test episodes, K = 4, --early-termination)" \
+  results/intros/standard_early_termination.md \
+  "NoMap (PPO, 39.8M steps, float16; trained without the rule)=$R/nomap_early_termination/metrics.json" \
+  "OracleMap (Occ) (PPO, 39.8M steps; trained without the rule) (paper 0)=$R/oraclemap_occ_early_termination/metrics.json" \
+  "OracleMap (Occ+Obj) (PPO recipe, 23.1M steps; trained without the rule, with r_fpd) (paper 6.4)=$R/oraclemap_occ_obj_early_termination/metrics.json" \
+  "HTP-NearestFrontier, F_O (CPU, 25 min), PPO object-nav=$R/htp_nf_early_termination/metrics.json"
