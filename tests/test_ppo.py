@@ -141,10 +141,16 @@ def test_train_configs_load(name):
         0.5,
         0.2,
     )
-    assert (cfg.num_envs, cfg.num_minibatches, cfg.total_env_steps) == (2048, 16, 40_000_000)
+    # The Occ+Obj recipe (results/training/README.md): 64 minibatches, constant lr and clip, a 32-cell map
+    # and r_fpd; the others keep the first run's 16 minibatches, annealing, 64-cell map and no r_fpd.
+    recipe = name == "oraclemap_occ_obj"
+    minibatches, anneal, map_size, fpd = (64, False, 32, -0.05) if recipe else (16, True, 64, 0.0)
+    assert (cfg.num_envs, cfg.num_minibatches, cfg.total_env_steps) == (2048, minibatches, 40_000_000)
+    assert cfg.anneal_lr == cfg.anneal_clip == anneal
     env = load_task_config(cfg)
     assert env.resolution == 64 and env.render and env.collision == "analytic"
     if name != "objectnav":
+        assert (env.reward.fpd, env.map_size if name != "nomap" else map_size) == (fpd, map_size)
         omap = {"nomap": "none", "oraclemap_occ": "occ", "oraclemap_occ_obj": "occ_obj"}[name]
         assert env.oracle_map == omap
 
