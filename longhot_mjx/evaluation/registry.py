@@ -289,58 +289,35 @@ for _suffix, _oracle, _colour, _what in (
             build=_htp(f"htp-nearest-frontier{_suffix}", _oracle, _colour),
         )
     )
-for _suffix, _oracle, _colour, _what in (
-    ("", False, False, "HTP-CNN: weighted frontier exploration by F_E (CNN), F_O and the PPO object-nav"),
-    (
-        "-oracle-closeness-colour-nav",
-        True,
-        True,
-        "HTP-CNN with F_O's ground-truth labels and colour object-nav",
-    ),
+# HTP with weighted frontier exploration: F_E as the CNN of the current view, or as the GCN's Q-values over
+# the graph of F_A latents (docs/task.md §7.5); each with the learned parts, or the oracle and colour ones.
+for _variant, _name, _fe, _default_fe in (
+    ("cnn", "HTP-CNN", "F_E (CNN)", "exploration_cpu"),
+    ("gcn", "HTP-GCN", "F_E (GCN Q-values over the graph of F_A latents)", "gcn_cpu"),
 ):
-    register_method(
-        Method(
-            f"htp-cnn{_suffix}",
-            "htp",
-            _what,
-            agent_kind=None if _colour else "objectnav",
-            needs_closeness=not _oracle,
-            needs_exploration=True,
-            default_checkpoint=None if _colour else "objectnav",
-            default_closeness=None if _oracle else "closeness_cpu",
-            default_exploration="exploration_cpu",
-            build=_htp(f"htp-cnn{_suffix}", _oracle, _colour, "cnn"),
+    for _suffix, _oracle, _colour, _what in (
+        ("", False, False, f"{_name}: weighted frontier exploration by {_fe}, F_O and the PPO object-nav"),
+        (
+            "-oracle-closeness-colour-nav",
+            True,
+            True,
+            f"{_name} with F_O's ground-truth labels and colour object-nav",
+        ),
+    ):
+        register_method(
+            Method(
+                f"htp-{_variant}{_suffix}",
+                "htp",
+                _what,
+                agent_kind=None if _colour else "objectnav",
+                needs_closeness=not _oracle,
+                needs_exploration=True,
+                default_checkpoint=None if _colour else "objectnav",
+                default_closeness=None if _oracle else "closeness_cpu",
+                default_exploration=_default_fe,
+                build=_htp(f"htp-{_variant}{_suffix}", _oracle, _colour, _variant),
+            )
         )
-    )
-for _suffix, _oracle, _colour, _what in (
-    (
-        "",
-        False,
-        False,
-        "HTP-GCN: weighted frontier exploration by F_E (GCN Q-values over the graph of F_A "
-        "latents), F_O and the PPO object-nav",
-    ),
-    (
-        "-oracle-closeness-colour-nav",
-        True,
-        True,
-        "HTP-GCN with F_O's ground-truth labels and colour object-nav",
-    ),
-):
-    register_method(
-        Method(
-            f"htp-gcn{_suffix}",
-            "htp",
-            _what,
-            agent_kind=None if _colour else "objectnav",
-            needs_closeness=not _oracle,
-            needs_exploration=True,
-            default_checkpoint=None if _colour else "objectnav",
-            default_closeness=None if _oracle else "closeness_cpu",
-            default_exploration="gcn_cpu",
-            build=_htp(f"htp-gcn{_suffix}", _oracle, _colour, "gcn"),
-        )
-    )
 # MultiON m-ON (docs/task.md §9): the same families on the MultiON task (`evaluation.multion`).
 register_method(
     Method(
