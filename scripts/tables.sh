@@ -21,7 +21,7 @@ table results/standard_long_hot.md "Standard Long-HOT (default test episodes, K 
   "HTP-CNN, F_E and F_O (CPU, 25 min each), PPO object-nav (paper 56)=$R/htp_cnn/metrics.json" \
   "HTP-GCN, F_E-GCN (CPU), F_A and F_O (CPU), PPO object-nav (paper 59)=$R/htp_gcn/metrics.json" \
   "NoMap (PPO, 39.8M steps, float16) (paper 43)=$R/nomap/metrics.json" \
-  "OracleMap (Occ) (PPO, 39.8M steps) (paper 56)=$R/oraclemap_occ/metrics.json" \
+  "OracleMap (Occ) (PPO, 39.8M steps, float32) (paper 56)=$R/oraclemap_occ/metrics.json" \
   "OracleMap (Occ+Obj) (PPO recipe, 23.1M steps) (paper 92)=$R/oraclemap_occ_obj/metrics.json"
 L=results/large
 table results/large_long_hot.md "Large Long-HOT (large-scene episodes, K = 4)" results/intros/large_long_hot.md \

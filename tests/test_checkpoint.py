@@ -270,16 +270,13 @@ def test_shipped_transport_policies_load_and_read_their_inputs(name):
 
 
 def test_shipped_checkpoints_stay_small():
-    """Every shipped checkpoint together stays under 40 MiB, the 40M of ``du -h`` (policy only; NoMap and
-    Occ+Obj as float16, whose evaluations are in results/standard/, NoMap's beside its float32 original on
-    the same 200 episodes)."""
+    """Every shipped checkpoint together stays under 40 MB (policy only; the three flat policies as float16,
+    evaluated in results/standard/, NoMap's and Occ's beside their float32 originals on the same episodes)."""
     root = Path(__file__).resolve().parents[1] / "checkpoints"
     total = sum(f.stat().st_size for f in root.rglob("*") if f.is_file())
-    assert total <= 40 * 2**20, f"checkpoints/ holds {total / 2**20:.1f} MiB"
-    assert {n: read_checkpoint_info(root / n).params_dtype for n in ("nomap", "oraclemap_occ_obj")} == {
-        "nomap": "float16",
-        "oraclemap_occ_obj": "float16",
-    }
+    assert total <= 40_000_000, f"checkpoints/ holds {total / 1e6:.1f} MB"
+    flat = ("nomap", "oraclemap_occ", "oraclemap_occ_obj")
+    assert {n: read_checkpoint_info(root / n).params_dtype for n in flat} == dict.fromkeys(flat, "float16")
     assert not any(read_checkpoint_info(root / n).resumable for n in ("nomap", "oraclemap_occ", "objectnav"))
 
 
