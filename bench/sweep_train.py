@@ -74,10 +74,9 @@ def tail_means(progress: Path, tail: int) -> dict[str, float]:
 
 
 def main() -> None:
-    from longhot_mjx.env.objectnav import ObjectNavEnv
-    from longhot_mjx.env.transport import TransportEnv
+    from longhot_mjx.agents.kinds import agent_kind
     from longhot_mjx.training.checkpoint import export_policy
-    from longhot_mjx.training.ppo import build_env, load_task_config, load_train_config
+    from longhot_mjx.training.ppo import load_task_config, load_train_config
     from longhot_mjx.training.run import latest_checkpoint, run_training
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -105,12 +104,16 @@ def main() -> None:
         if (run_dir / "summary.json").is_file():
             print(f"{name}: done already, skipped")
             continue
-        key = tuple(getattr(config, k) for k in EPISODE_KEYS) + (load_task_config(config).num_objects,)
-        if key not in pools:
-            pools[key] = build_env(config, workers=args.workers).pool
+        kind = agent_kind(config.agent)
         env_config = load_task_config(config)
-        cls = ObjectNavEnv if config.agent == "objectnav" else TransportEnv
-        env = cls(pools[key], env_config)
+        k = kind.task.episode_objects(config, env_config)
+        # One pool per task's episode list: the transport, waypoints and object-nav tasks sample the same
+        # transport episodes, MultiON its own.
+        pool_task = "multion" if kind.task.name == "multion" else "transport"
+        key = (pool_task, k) + tuple(getattr(config, name) for name in EPISODE_KEYS)
+        if key not in pools:
+            pools[key] = kind.task.training_pool(config, k, args.workers)
+        env = kind.make_env(pools[key], env_config)
         summary = run_training(
             config, run_dir, resume=True, env=env, tensorboard=False, time_limit=args.time_limit
         )

@@ -21,3 +21,10 @@ variants:
     - anneal_clip=false
     - num_minibatches=64
     - env_overrides=[resolution=64, render=true, oracle_map=none, collision=analytic, reward.fpd=-0.25]
+  # The recipe at the paper-comparable 40M env steps (the shipped checkpoints/nomap candidate).
+  const_mb64_fpd05_40m:
+    - total_env_steps=40000000
+    - anneal_lr=false
+    - anneal_clip=false
+    - num_minibatches=64
+    - env_overrides=[resolution=64, render=true, oracle_map=none, collision=analytic, reward.fpd=-0.05]
