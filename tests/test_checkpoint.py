@@ -143,8 +143,9 @@ def test_meta_json_values_are_checked(saved, tmp_path, edit, match):
         load_policy(ck)
 
 
-def test_the_closeness_checkpoint_is_named_as_such():
-    fo = Path(__file__).resolve().parents[1] / "checkpoints" / "closeness_cpu"
+@pytest.mark.parametrize("name", ["closeness_cpu", "closeness_gpu"])
+def test_the_closeness_checkpoint_is_named_as_such(name):
+    fo = Path(__file__).resolve().parents[1] / "checkpoints" / name
     with pytest.raises(CheckpointError, match="a 'closeness' model checkpoint .*--closeness"):
         load_policy(fo, "nomap")
 
@@ -250,11 +251,11 @@ def test_checkpoint_written_on_other_devices_loads_here(saved, tmp_path):
 
 @pytest.mark.parametrize("name", ["nomap", "oraclemap_occ", "oraclemap_occ_obj"])
 def test_shipped_transport_policies_load_and_read_their_inputs(name):
-    """Each shipped flat policy loads from its folder alone (policy only; 39.8M env steps, the retrained
-    Occ+Obj 23.1M), acts on observations of its env's shapes, and its GRU state depends on every input it was
+    """Each shipped flat policy loads from its folder alone (policy only; the recipe runs of
+    results/training/README.md, 19.7M to 31.5M env steps), acts on observations of its env's shapes, and its GRU state depends on every input it was
     trained with: the RGB-D view, and for the OracleMap agents each of their map channels."""
     pol = load_policy(Path(__file__).resolve().parents[1] / "checkpoints" / name)
-    assert pol.info.agent == name and not pol.info.resumable and pol.info.env_steps >= 20_000_000
+    assert pol.info.agent == name and not pol.info.resumable and pol.info.env_steps >= 19_000_000
     obs = jax.tree.map(lambda x: x[0], random_obs(name, pol.info.env_config, 1, 4, seed=2))
     carry, resets = pol.initial_carry(4), jnp.ones(4, bool)
     actions, state = pol.act(carry, obs, resets, jax.random.PRNGKey(0), greedy=True)
@@ -270,12 +271,12 @@ def test_shipped_transport_policies_load_and_read_their_inputs(name):
 
 
 def test_shipped_checkpoints_stay_small():
-    """Every shipped checkpoint together stays under 40 MB (policy only; the three flat policies as float16,
-    evaluated in results/standard/, NoMap's and Occ's beside their float32 originals on the same episodes)."""
+    """Every shipped checkpoint together stays under 40 MB (policy only; the PPO policies as float16, each
+    evaluated as shipped in results/standard/)."""
     root = Path(__file__).resolve().parents[1] / "checkpoints"
     total = sum(f.stat().st_size for f in root.rglob("*") if f.is_file())
     assert total <= 40_000_000, f"checkpoints/ holds {total / 1e6:.1f} MB"
-    flat = ("nomap", "oraclemap_occ", "oraclemap_occ_obj")
+    flat = ("nomap", "oraclemap_occ", "oraclemap_occ_obj", "objectnav")
     assert {n: read_checkpoint_info(root / n).params_dtype for n in flat} == dict.fromkeys(flat, "float16")
     assert not any(read_checkpoint_info(root / n).resumable for n in ("nomap", "oraclemap_occ", "objectnav"))
 

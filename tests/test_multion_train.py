@@ -35,14 +35,16 @@ UPDATES = 30
 def test_train_configs_load(name, omap):
     cfg = load_train_config(CONFIGS / f"{name}.yaml")
     assert cfg.agent == name and cfg.num_episodes == 1000 and cfg.split == "train"
-    # The transport agents' recipe (docs/task.md §7.3): MultiON's PPO settings, 2,048 worlds, ~40M steps.
+    # The transport agents' recipe (docs/task.md §7.3): MultiON's PPO settings but 64 minibatches and a
+    # constant learning rate and clip, 2,048 worlds, ~40M steps.
     assert (cfg.lr, cfg.clip_eps, cfg.update_epochs, cfg.num_steps, cfg.num_minibatches) == (
         2.5e-4,
         0.2,
         2,
         128,
-        16,
+        64,
     )
+    assert cfg.anneal_lr is False and cfg.anneal_clip is False and cfg.grad_microbatches == 1
     assert (cfg.num_envs, cfg.total_env_steps) == (2048, 40_000_000)
     env = load_task_config(cfg)
     assert isinstance(env, MultiONConfig) and env.num_objects == 3 and env.max_steps == 2500

@@ -127,12 +127,15 @@ def test_pytree_carry_gives_the_same_update(trainer):
     assert b.carry["n"].shape == (16, 3) and float(b.carry["n"].max()) >= 1.0
 
 
-@pytest.mark.parametrize("name", ["nomap", "oraclemap_occ", "oraclemap_occ_obj", "objectnav"])
+@pytest.mark.parametrize(
+    "name",
+    ["nomap", "oraclemap_occ", "oraclemap_occ_obj", "objectnav", "oraclemap_waypoints", "projneuralmap"],
+)
 def test_train_configs_load(name):
     cfg = load_train_config(CONFIGS / f"{name}.yaml")
     assert cfg.agent == name
-    # MultiON's hyper-parameters (docs/task.md §7); the batch is sized for thousands of worlds: 16 minibatches
-    # of 128 worlds instead of 4 of MultiON's few.
+    # MultiON's hyper-parameters (docs/task.md §7) but for the recipe (results/training/README.md): 64
+    # minibatches of 32 worlds and a constant learning rate and clip, in every shipped agent's config.
     assert (cfg.lr, cfg.clip_eps, cfg.update_epochs, cfg.num_steps) == (2.5e-4, 0.2, 2, 128)
     assert (cfg.gamma, cfg.gae_lambda, cfg.ent_coef, cfg.vf_coef, cfg.max_grad_norm) == (
         0.99,
@@ -141,18 +144,21 @@ def test_train_configs_load(name):
         0.5,
         0.2,
     )
-    # The Occ+Obj recipe (results/training/README.md): 64 minibatches, constant lr and clip, a 32-cell map
-    # and r_fpd; the others keep the first run's 16 minibatches, annealing, 64-cell map and no r_fpd.
-    recipe = name == "oraclemap_occ_obj"
-    minibatches, anneal, map_size, fpd = (64, False, 32, -0.05) if recipe else (16, True, 64, 0.0)
-    assert (cfg.num_envs, cfg.num_minibatches, cfg.total_env_steps) == (2048, minibatches, 40_000_000)
-    assert cfg.anneal_lr == cfg.anneal_clip == anneal
+    # Waypoints counts decisions of t_k = 8 transport steps: 5M of them are 40M env steps.
+    steps = 5_000_000 if name == "oraclemap_waypoints" else 40_000_000
+    assert (cfg.num_envs, cfg.num_minibatches, cfg.total_env_steps) == (2048, 64, steps)
+    assert cfg.anneal_lr is False and cfg.anneal_clip is False
     env = load_task_config(cfg)
-    assert env.resolution == 64 and env.render and env.collision == "analytic"
+    assert env.collision == "analytic"
+    if name != "oraclemap_waypoints":
+        assert env.resolution == 64 and env.render
     if name != "objectnav":
-        assert (env.reward.fpd, env.map_size if name != "nomap" else map_size) == (fpd, map_size)
-        omap = {"nomap": "none", "oraclemap_occ": "occ", "oraclemap_occ_obj": "occ_obj"}[name]
-        assert env.oracle_map == omap
+        # r_fpd on every transport agent; the two OracleMap agents read a 32-cell map over 10 m.
+        assert env.reward.fpd == -0.05
+        omap = {"oraclemap_occ": "occ", "oraclemap_occ_obj": "occ_obj", "oraclemap_waypoints": "occ_obj"}
+        assert env.oracle_map == omap.get(name, "none")
+        if name in ("oraclemap_occ", "oraclemap_occ_obj"):
+            assert env.map_size == 32
 
 
 def test_bad_train_configs_raise(tmp_path):

@@ -4,7 +4,8 @@ agent: nomap
 # The transport env: the packaged configs/env/transport.yaml with these overrides (64x64 RGB-D).
 env_config: null
 # Collision "analytic" is the exact disc-box test (equal to MJX's, tested) and ~10% faster.
-env_overrides: ["resolution=64", "render=true", "oracle_map=none", "collision=analytic"]
+# r_fpd = -0.05 for a PICKUP or DROP that changes nothing (docs/task.md §5.2).
+env_overrides: ["resolution=64", "render=true", "oracle_map=none", "collision=analytic", "reward.fpd=-0.05"]
 # Training episodes: sample_episodes(split, level, num_episodes, K, episode_seed).
 split: train
 level: default
@@ -18,13 +19,13 @@ num_steps: 128
 total_env_steps: 40000000
 # MultiON's PPO hyper-parameters (docs/task.md §7).
 update_epochs: 2
-# MultiON uses 4 minibatches of a 16-world batch; with 2,048 worlds, 16 minibatches of 128 worlds keep
-# 32 gradient steps per 262K-step update.
-num_minibatches: 16
+# The recipe (results/training/README.md): 64 minibatches of 32 worlds, 128 Adam steps per 262K-step update
+# (4x MultiON's ratio of optimisation to data at this batch), constant learning rate and clip.
+num_minibatches: 64
 lr: 2.5e-4
-anneal_lr: true
+anneal_lr: false
 clip_eps: 0.2
-anneal_clip: true
+anneal_clip: false
 gamma: 0.99
 gae_lambda: 0.95
 ent_coef: 0.01

@@ -20,13 +20,13 @@ num_steps: 128
 total_env_steps: 40000000
 # MultiON's PPO hyper-parameters (docs/task.md §7).
 update_epochs: 2
-# MultiON uses 4 minibatches of a 16-world batch; with 2,048 worlds, 16 minibatches of 128 worlds keep
-# 32 gradient steps per 262K-step update.
-num_minibatches: 16
+# The transport agents' recipe (results/training/README.md): 64 minibatches of 32 worlds, 128 Adam steps per
+# 262K-step update, constant learning rate and clip.
+num_minibatches: 64
 lr: 2.5e-4
-anneal_lr: true
+anneal_lr: false
 clip_eps: 0.2
-anneal_clip: true
+anneal_clip: false
 gamma: 0.99
 gae_lambda: 0.95
 ent_coef: 0.01

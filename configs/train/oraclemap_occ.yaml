@@ -4,7 +4,10 @@ agent: oraclemap_occ
 # The transport env: the packaged configs/env/transport.yaml with these overrides (64x64 RGB-D).
 env_config: null
 # Collision "analytic" is the exact disc-box test (equal to MJX's, tested) and ~10% faster.
-env_overrides: ["resolution=64", "render=true", "oracle_map=occ", "collision=analytic"]
+# A 32-cell map over the same 10 m (0.31 m cells) and r_fpd = -0.05 for a PICKUP or DROP that changes
+# nothing (docs/task.md §5.2).
+env_overrides: ["resolution=64", "render=true", "oracle_map=occ", "map_size=32", "collision=analytic",
+                "reward.fpd=-0.05"]
 # Training episodes: sample_episodes(split, level, num_episodes, K, episode_seed).
 split: train
 level: default
@@ -18,16 +21,15 @@ num_steps: 128
 total_env_steps: 40000000
 # MultiON's PPO hyper-parameters (docs/task.md §7).
 update_epochs: 2
-# MultiON uses 4 minibatches of a 16-world batch; with 2,048 worlds, 16 minibatches of 128 worlds keep
-# 32 gradient steps per 262K-step update.
-num_minibatches: 16
-# The map encoder's activations of a 128-world minibatch overflowed an 80 GB H100 (a 35 GB buffer for
-# Occ+Obj): each minibatch's gradient is summed over 4 slices of 32 worlds, the same update.
-grad_microbatches: 4
+# The recipe (results/training/README.md): 64 minibatches of 32 worlds, 128 Adam steps per 262K-step update
+# (4x MultiON's ratio of optimisation to data at this batch), constant learning rate and clip.
+num_minibatches: 64
+# A 32-world minibatch's gradient fits the GPU in one slice (a 128-world one overflowed an 80 GB H100).
+grad_microbatches: 1
 lr: 2.5e-4
-anneal_lr: true
+anneal_lr: false
 clip_eps: 0.2
-anneal_clip: true
+anneal_clip: false
 gamma: 0.99
 gae_lambda: 0.95
 ent_coef: 0.01

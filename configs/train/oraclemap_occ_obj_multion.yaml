@@ -20,16 +20,15 @@ num_steps: 128
 total_env_steps: 40000000
 # MultiON's PPO hyper-parameters (docs/task.md §7).
 update_epochs: 2
-# MultiON uses 4 minibatches of a 16-world batch; with 2,048 worlds, 16 minibatches of 128 worlds keep
-# 32 gradient steps per 262K-step update.
-num_minibatches: 16
-# The map encoder's activations of a 128-world minibatch overflowed an 80 GB H100 (a 35 GB buffer for
-# Occ+Obj): each minibatch's gradient is summed over 4 slices of 32 worlds, the same update.
-grad_microbatches: 4
+# The transport agents' recipe (results/training/README.md): 64 minibatches of 32 worlds, 128 Adam steps per
+# 262K-step update, constant learning rate and clip.
+num_minibatches: 64
+# A 32-world minibatch's gradient in one slice (a 128-world one overflowed an 80 GB H100).
+grad_microbatches: 1
 lr: 2.5e-4
-anneal_lr: true
+anneal_lr: false
 clip_eps: 0.2
-anneal_clip: true
+anneal_clip: false
 gamma: 0.99
 gae_lambda: 0.95
 ent_coef: 0.01

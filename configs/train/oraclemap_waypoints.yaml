@@ -18,6 +18,8 @@ env_overrides:
   - arrive_distance=0.4
   - field_cells=80
   - field_iterations=160
+  # r_fpd = -0.05 for a PICKUP or DROP that changes nothing (docs/task.md §5.2).
+  - reward.fpd=-0.05
 # Training episodes: sample_episodes(split, level, num_episodes, K, episode_seed).
 split: train
 level: default
@@ -33,13 +35,15 @@ num_steps: 128
 total_env_steps: 5000000
 # MultiON's PPO hyper-parameters (docs/task.md §7), as the flat agents; gamma discounts per decision.
 update_epochs: 2
-num_minibatches: 16
-# As OracleMap (Occ+Obj): the map encoder's activations of a 128-world minibatch are summed over 4 slices.
-grad_microbatches: 4
+# The recipe (results/training/README.md): 64 minibatches of 32 worlds, 128 Adam steps per 262K-step update
+# (4x MultiON's ratio of optimisation to data at this batch), constant learning rate and clip.
+num_minibatches: 64
+# As OracleMap (Occ+Obj): a 32-world minibatch's gradient in one slice.
+grad_microbatches: 1
 lr: 2.5e-4
-anneal_lr: true
+anneal_lr: false
 clip_eps: 0.2
-anneal_clip: true
+anneal_clip: false
 gamma: 0.99
 gae_lambda: 0.95
 ent_coef: 0.01

@@ -5,7 +5,8 @@ agent: projneuralmap
 # The transport env: the packaged configs/env/transport.yaml with these overrides (64x64 RGB-D; the
 # odometry observation gives the projection its pose).
 env_config: null
-env_overrides: ["resolution=64", "render=true", "oracle_map=none", "collision=analytic"]
+# r_fpd = -0.05 for a PICKUP or DROP that changes nothing (docs/task.md §5.2).
+env_overrides: ["resolution=64", "render=true", "oracle_map=none", "collision=analytic", "reward.fpd=-0.05"]
 # Training episodes: sample_episodes(split, level, num_episodes, K, episode_seed).
 split: train
 level: default
@@ -19,14 +20,16 @@ num_steps: 128
 total_env_steps: 40000000
 # MultiON's PPO hyper-parameters (docs/task.md §7).
 update_epochs: 2
-num_minibatches: 16
+# The recipe (results/training/README.md): 64 minibatches of 32 worlds, 128 Adam steps per 262K-step update
+# (4x MultiON's ratio of optimisation to data at this batch), constant learning rate and clip.
+num_minibatches: 64
 # The gradient goes back through 128 steps of the map (a 112 x 112 x 32 float32 map, 1.6 MB, kept per
-# step and world): each 128-world minibatch's gradient is summed over 8 slices of 16 worlds.
-grad_microbatches: 8
+# step and world): each 32-world minibatch's gradient is summed over 2 slices of 16 worlds.
+grad_microbatches: 2
 lr: 2.5e-4
-anneal_lr: true
+anneal_lr: false
 clip_eps: 0.2
-anneal_clip: true
+anneal_clip: false
 gamma: 0.99
 gae_lambda: 0.95
 ent_coef: 0.01
