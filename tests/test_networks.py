@@ -286,9 +286,9 @@ def test_folded_map_convolution_equals_embedding_then_convolution(padding):
 
 
 def test_shipped_oraclemap_checkpoint_gives_the_same_map_features():
-    """The shipped OracleMap (Occ) policy, trained before the map encoder's first layer was folded, loads
-    into the network (same parameter tree), and its trained map parameters give the same map features
-    through the folded layer as through embedding then convolution."""
+    """The shipped OracleMap (Occ) policy loads into the network (same parameter tree), and its trained map
+    parameters give the same map features through the folded layer as through embedding then convolution
+    (at the map size it was trained with)."""
     from pathlib import Path
 
     import flax.linen as nn
@@ -309,7 +309,8 @@ def test_shipped_oraclemap_checkpoint_gives_the_same_map_features():
             embed = Embedding(3, 16, name="map_embed_0")
             return enc(m, [embed.table()]) if self.folded else enc(embed(m[..., 0]))
 
-    m = jnp.asarray(np.random.default_rng(1).integers(0, 3, (4, 64, 64, 1)), jnp.uint8)
+    size = policy.info.env_config.map_size
+    m = jnp.asarray(np.random.default_rng(1).integers(0, 3, (4, size, size, 1)), jnp.uint8)
     ref, ours = Branch(False).apply(sub, m), Branch(True).apply(sub, m)
     assert float(jnp.mean(ref > 0)) > 0.05
     np.testing.assert_allclose(ours, ref, rtol=1e-4, atol=1e-4)
