@@ -252,8 +252,9 @@ def test_checkpoint_written_on_other_devices_loads_here(saved, tmp_path):
 @pytest.mark.parametrize("name", ["nomap", "oraclemap_occ", "oraclemap_occ_obj"])
 def test_shipped_transport_policies_load_and_read_their_inputs(name):
     """Each shipped flat policy loads from its folder alone (policy only; the recipe runs of
-    results/training/README.md, 19.7M to 31.5M env steps), acts on observations of its env's shapes, and its GRU state depends on every input it was
-    trained with: the RGB-D view, and for the OracleMap agents each of their map channels."""
+    results/training/README.md, 19.7M to 31.5M env steps), acts on observations of its env's shapes, and
+    its GRU state depends on every input it was trained with: the RGB-D view, and for the OracleMap agents
+    each of their map channels."""
     pol = load_policy(Path(__file__).resolve().parents[1] / "checkpoints" / name)
     assert pol.info.agent == name and not pol.info.resumable and pol.info.env_steps >= 19_000_000
     obs = jax.tree.map(lambda x: x[0], random_obs(name, pol.info.env_config, 1, 4, seed=2))
