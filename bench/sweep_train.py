@@ -30,7 +30,18 @@ from longhot_mjx.config import to_dict
 from longhot_mjx.errors import ConfigError
 from longhot_mjx.files import append_json_line
 
-EPISODE_KEYS = ("split", "level", "num_episodes", "episode_seed", "objectnav_num_objects")
+EPISODE_KEYS = ("split", "level", "num_episodes", "episode_seed")
+
+
+def pool_key(config) -> tuple:
+    """What decides a variant's training pool: its task's pool builder (transport, waypoints and object-nav
+    share the transport episodes' one, MultiON has its own), its K and the episode-sampling keys."""
+    from longhot_mjx.agents.kinds import agent_kind
+    from longhot_mjx.training.ppo import load_task_config
+
+    task = agent_kind(config.agent).task
+    k = task.episode_objects(config, load_task_config(config))
+    return (task.training_pool, k) + tuple(getattr(config, name) for name in EPISODE_KEYS)
 
 
 def load_sweep(path: str) -> tuple[str, list[str], dict[str, list[str]]]:
@@ -105,15 +116,10 @@ def main() -> None:
             print(f"{name}: done already, skipped")
             continue
         kind = agent_kind(config.agent)
-        env_config = load_task_config(config)
-        k = kind.task.episode_objects(config, env_config)
-        # One pool per task's episode list: the transport, waypoints and object-nav tasks sample the same
-        # transport episodes, MultiON its own.
-        pool_task = "multion" if kind.task.name == "multion" else "transport"
-        key = (pool_task, k) + tuple(getattr(config, name) for name in EPISODE_KEYS)
+        key = pool_key(config)
         if key not in pools:
-            pools[key] = kind.task.training_pool(config, k, args.workers)
-        env = kind.make_env(pools[key], env_config)
+            pools[key] = kind.task.training_pool(config, key[1], args.workers)
+        env = kind.make_env(pools[key], load_task_config(config))
         summary = run_training(
             config, run_dir, resume=True, env=env, tensorboard=False, time_limit=args.time_limit
         )

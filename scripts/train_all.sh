@@ -7,7 +7,7 @@
 #   scripts/train_all.sh OUT [TIME_LIMIT=420] [AGENTS="nomap oraclemap_occ oraclemap_occ_obj objectnav"]
 #
 # PARALLEL=1 runs them side by side instead (GPU memory grows on demand instead of being preallocated): on one
-# H200 three recipe runs side by side trained at about 166K env steps/s together, where one NoMap run alone
+# H200 three recipe runs side by side trained at about 148K env steps/s together, where one NoMap run alone
 # (16 minibatches) trained at 285-306K (results/bench.md), so one after the other is the default. Each builds its episode pool with WORKERS
 # processes. Logs: OUT/<agent>.log.
 set -euo pipefail
