@@ -35,6 +35,7 @@ UPDATES = 30
 def test_train_configs_load(name, omap):
     cfg = load_train_config(CONFIGS / f"{name}.yaml")
     assert cfg.agent == name and cfg.num_episodes == 1000 and cfg.split == "train"
+    assert cfg.episode_sets == 10  # 10,000 training episodes in ten sets (docs/task.md §9.6)
     # The transport agents' recipe (docs/task.md §7.3): MultiON's PPO settings but 64 minibatches and a
     # constant learning rate and clip, 2,048 worlds, ~40M steps.
     assert (cfg.lr, cfg.clip_eps, cfg.update_epochs, cfg.num_steps, cfg.num_minibatches) == (

@@ -12,6 +12,10 @@ env_overrides: ["resolution=64", "render=true", "oracle_map=occ_obj", "collision
 split: train
 num_episodes: 1000
 episode_seed: 0
+# Ten sets of 1,000 in turn (training.episode_sets): 10,000 distinct training episodes, 1,000 (1.2 GB of
+# fields) on the device at a time. On one set of 1,000 the agents learnt the episodes rather than the task
+# (Occ+Obj: 56% on its training episodes, 3% on new ones of the same scenes; results/multion_3on.md).
+episode_sets: 10
 seed: 0
 # Worlds stepped together (sized for one H100/H200; on a CPU pass e.g. num_envs=64) and rollout length.
 num_envs: 2048

@@ -43,8 +43,8 @@ class Task:
         (``load_config(path, overrides)``) and its env (``env_class(pool, config)``).
       state_shapes: config -> {observation key: shape} of its non-visual state vectors.
       episode_objects: (train config, env config) -> K, the targets of the episodes it trains on.
-      training_pool: (train config, K, workers) -> the episode pool it trains on (host): the train
-        config's episodes sampled and pooled.
+      training_pool: (train config, K, workers, start=0) -> the episode pool it trains on (host): the
+        train config's `num_episodes` episodes from index `start` sampled and pooled.
     """
 
     name: str
@@ -53,32 +53,33 @@ class Task:
     env_class: type
     state_shapes: Callable[[Any], dict[str, tuple[int, ...]]]
     episode_objects: Callable[[Any, Any], int]
-    training_pool: Callable[[Any, int, int], Any] = dataclasses.field(default=None)  # type: ignore[assignment]
+    training_pool: Callable[..., Any] = dataclasses.field(default=None)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         if self.training_pool is None:
             object.__setattr__(self, "training_pool", _transport_pool)
 
 
-def _transport_pool(train: Any, k: int, workers: int) -> Any:
-    """Transport episodes `sample_episodes(split, level, num_episodes, K, episode_seed)`, pooled."""
+def _transport_pool(train: Any, k: int, workers: int, start: int = 0) -> Any:
+    """Transport episodes `sample_episodes(split, level, num_episodes, K, episode_seed, start=start)`,
+    pooled."""
     from longhot_mjx.env.pool import build_pool
     from longhot_mjx.scenes.episodes import sample_episodes
 
     episodes = sample_episodes(
-        train.split, train.level, train.num_episodes, k, train.episode_seed, workers=workers
+        train.split, train.level, train.num_episodes, k, train.episode_seed, workers=workers, start=start
     )
     return build_pool(episodes, workers=workers)
 
 
-def _multion_pool(train: Any, m: int, workers: int) -> Any:
-    """m-ON episodes `sample_multion_episodes(split, num_episodes, m, episode_seed)`, pooled (the train
-    config's `level` does not apply)."""
+def _multion_pool(train: Any, m: int, workers: int, start: int = 0) -> Any:
+    """m-ON episodes `sample_multion_episodes(split, num_episodes, m, episode_seed, start=start)`, pooled
+    (the train config's `level` does not apply)."""
     from longhot_mjx.env.multion_pool import build_multion_pool
     from longhot_mjx.scenes.multion_episodes import sample_multion_episodes
 
     episodes = sample_multion_episodes(
-        train.split, train.num_episodes, m, train.episode_seed, workers=workers
+        train.split, train.num_episodes, m, train.episode_seed, workers=workers, start=start
     )
     return build_multion_pool(episodes, workers=workers)
 

@@ -53,7 +53,7 @@ from longhot_mjx.scenes.records import (
 )
 from longhot_mjx.scenes.reference import compute_reference, distance_table
 from longhot_mjx.scenes.splits import SPLITS, scene_id, scene_seeds
-from longhot_mjx.scenes.workers import run_chunks, scene_chunks
+from longhot_mjx.scenes.workers import check_count, run_chunks, scene_chunks
 
 #: Sampling stays this far (m) inside every geodesic bound; validation checks the bounds themselves.
 SAMPLING_MARGIN = 0.001
@@ -251,28 +251,27 @@ def sample_episodes(
     seed: int = 0,
     workers: int = 1,
     progress: Callable[[int], None] | None = None,
+    start: int = 0,
 ) -> list[Episode]:
-    """Episodes ``0..num_episodes-1`` of ``(split, level, K, seed)``; identical for any `workers`.
+    """Episodes ``start..start+num_episodes-1`` of ``(split, level, K, seed)``; identical for any
+    `workers` (episode i is the same whichever range holds it: each has its own random stream).
 
     Work is grouped by each episode's first scene draw so a process builds a scene's grid once.
     `progress(n)` is called as batches of n episodes finish.
 
     Raises:
-      ConfigError: unknown split or level, K outside 1..K_MAX, negative seed or count.
+      ConfigError: unknown split or level, K outside 1..K_MAX, negative seed, count or start.
       EpisodeError: an episode that cannot be placed.
     """
     _check_args(split, level, num_objects, seed)
-    if isinstance(num_episodes, bool) or not isinstance(num_episodes, int | np.integer) or num_episodes < 0:
-        raise ConfigError(f"num_episodes must be a non-negative integer, got {num_episodes!r}")
-    if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
-        raise ConfigError(f"workers must be a positive integer, got {workers!r}")
-    k, seed = int(num_objects), int(seed)
-    scenes = [first_scene(split, level, k, seed, i) for i in range(num_episodes)]
-    chunks = scene_chunks(scenes, workers)
-    tasks = [(split, level, k, seed, c) for c in chunks]
+    check_count(num_episodes, workers, start)
+    k, seed, start = int(num_objects), int(seed), int(start)
+    indices = range(start, start + int(num_episodes))
+    chunks = scene_chunks([first_scene(split, level, k, seed, i) for i in indices], workers)
+    tasks = [(split, level, k, seed, [start + j for j in c]) for c in chunks]
     done = run_chunks(_sample_chunk, tasks, [len(c) for c in chunks], workers, progress)
-    out: list[Episode | None] = [None] * num_episodes
+    out: list[Episode | None] = [None] * int(num_episodes)
     for chunk, eps in zip(chunks, done, strict=True):
-        for i, ep in zip(chunk, eps, strict=True):
-            out[i] = ep
+        for j, ep in zip(chunk, eps, strict=True):
+            out[j] = ep
     return out  # type: ignore[return-value]

@@ -37,7 +37,7 @@ from longhot_mjx.errors import ConfigError, EpisodeError
 from longhot_mjx.scenes.field_cache import GeodesicCache, scene_cache
 from longhot_mjx.scenes.objects import K_MAX, TARGET_NAMES
 from longhot_mjx.scenes.splits import SPLITS, parse_scene_id, scene_id, scene_seeds
-from longhot_mjx.scenes.workers import run_chunks, scene_chunks
+from longhot_mjx.scenes.workers import check_count, run_chunks, scene_chunks
 
 MULTION_GENERATOR_VERSION = "1"
 #: The kind of field (`field_cache.FIELD_KINDS`) version 1 samples and checks its legs on: fast marching on
@@ -309,23 +309,22 @@ def sample_multion_episodes(
     seed: int = 0,
     workers: int = 1,
     progress: Callable[[int], None] | None = None,
+    start: int = 0,
 ) -> list[MultiONEpisode]:
-    """Episodes ``0..num_episodes-1`` of ``(split, m, seed)``; identical for any `workers` (grouped by
-    each episode's first scene draw, so a process builds a scene's grid once)."""
+    """Episodes ``start..start+num_episodes-1`` of ``(split, m, seed)``; identical for any `workers` and
+    any range holding them (grouped by each episode's first scene draw, so a process builds a scene's grid
+    once)."""
     check_multion_args(split, num_objects, seed)
-    if isinstance(num_episodes, bool) or not isinstance(num_episodes, int | np.integer) or num_episodes < 0:
-        raise ConfigError(f"num_episodes must be a non-negative integer, got {num_episodes!r}")
-    if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
-        raise ConfigError(f"workers must be a positive integer, got {workers!r}")
-    m, seed = int(num_objects), int(seed)
-    chunks = scene_chunks([_first_scene(split, m, seed, i) for i in range(num_episodes)], workers)
-    done = run_chunks(
-        _sample_chunk, [(split, m, seed, c) for c in chunks], [len(c) for c in chunks], workers, progress
-    )
-    out: list[MultiONEpisode | None] = [None] * num_episodes
+    check_count(num_episodes, workers, start)
+    m, seed, start = int(num_objects), int(seed), int(start)
+    indices = range(start, start + int(num_episodes))
+    chunks = scene_chunks([_first_scene(split, m, seed, i) for i in indices], workers)
+    tasks = [(split, m, seed, [start + j for j in c]) for c in chunks]
+    done = run_chunks(_sample_chunk, tasks, [len(c) for c in chunks], workers, progress)
+    out: list[MultiONEpisode | None] = [None] * int(num_episodes)
     for chunk, eps in zip(chunks, done, strict=True):
-        for i, ep in zip(chunk, eps, strict=True):
-            out[i] = ep
+        for j, ep in zip(chunk, eps, strict=True):
+            out[j] = ep
     return out  # type: ignore[return-value]
 
 

@@ -17,6 +17,10 @@ import multiprocessing
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import numpy as np
+
+from longhot_mjx.errors import ConfigError
+
 
 def scene_chunks(keys: Sequence[Any], workers: int) -> list[list[int]]:
     """Positions ``0..len(keys)-1`` grouped by key, large groups split, largest first (load balance)."""
@@ -26,6 +30,20 @@ def scene_chunks(keys: Sequence[Any], workers: int) -> list[list[int]]:
     limit = max(1, math.ceil(len(keys) / max(1, 2 * workers)))
     chunks = [g[i : i + limit] for g in groups.values() for i in range(0, len(g), limit)]
     return sorted(chunks, key=lambda c: (-len(c), c[0]))
+
+
+def check_count(num_episodes: Any, workers: Any, start: Any = 0) -> None:
+    """`ConfigError` unless the episode count and `start` are non-negative and `workers` positive ints."""
+
+    def is_int(v: Any) -> bool:
+        return not isinstance(v, bool) and isinstance(v, int | np.integer)
+
+    if not is_int(num_episodes) or num_episodes < 0:
+        raise ConfigError(f"num_episodes must be a non-negative integer, got {num_episodes!r}")
+    if not is_int(workers) or workers < 1:
+        raise ConfigError(f"workers must be a positive integer, got {workers!r}")
+    if not is_int(start) or start < 0:
+        raise ConfigError(f"start (the first episode index) must be a non-negative integer, got {start!r}")
 
 
 _POOLS: dict[int, concurrent.futures.ProcessPoolExecutor] = {}

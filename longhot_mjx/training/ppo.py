@@ -83,6 +83,11 @@ class TrainConfig:
     level: str = "default"
     num_episodes: int = 1000
     episode_seed: int = 0
+    #: The run trains on this many consecutive sets of `num_episodes` episodes in turn (set i: episodes
+    #: i * num_episodes ... of the same stream), an equal share of the updates each, so that
+    #: episode_sets x num_episodes distinct episodes train it with num_episodes on the device
+    #: (`training.episode_sets`; the next set is built on the host while the current one trains).
+    episode_sets: int = 1
     seed: int = 0
     num_envs: int = 64
     num_steps: int = 128
@@ -113,7 +118,7 @@ class TrainConfig:
         if self.agent not in AGENT_KINDS:
             raise ValueError(f"agent must be one of {', '.join(AGENT_KINDS)}, got {self.agent!r}")
         names = ("num_envs", "num_steps", "total_env_steps", "update_epochs", "num_minibatches")
-        for name in (*names, "grad_microbatches"):
+        for name in (*names, "grad_microbatches", "episode_sets"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.num_envs % self.num_minibatches:
@@ -130,6 +135,11 @@ class TrainConfig:
             raise ValueError(
                 f"total_env_steps ({self.total_env_steps}) is less than one rollout "
                 f"(num_envs x num_steps = {self.num_envs * self.num_steps})"
+            )
+        if self.episode_sets > self.num_updates:
+            raise ValueError(
+                f"episode_sets ({self.episode_sets}) exceeds the run's {self.num_updates} updates "
+                "(each set trains at least one update)"
             )
         if not (0 < self.gamma <= 1 and 0 <= self.gae_lambda <= 1):
             raise ValueError("gamma must be in (0, 1] and gae_lambda in [0, 1]")
@@ -209,6 +219,26 @@ class Trainer:
     #: The jitted update taking (batched env, runner) and that env on the devices (`update_memory`).
     update_program: Any = None
     env_arg: Any = None
+    #: Every world of a runner starts a new episode (carry zeroed, parameters and optimiser kept): used
+    #: when the episode pool changes (`with_env`); and the jitted programs taking the env first.
+    restart: Callable[[RunnerState], RunnerState] | None = None
+    init_program: Any = None
+    restart_program: Any = None
+    env_sharding: Any = None
+
+    def with_env(self, env: Env) -> Trainer:
+        """The same programs on another unbatched env of the same config and pool shapes (another episode
+        set, `training.episode_sets`): no recompilation when its pytree structure and shapes match."""
+        benv = make_batched_env(env, self.config.num_envs)
+        placed = jax.device_put(benv, self.env_sharding)
+        return dataclasses.replace(
+            self,
+            env=benv,
+            env_arg=placed,
+            init=functools.partial(self.init_program, placed),
+            update=functools.partial(self.update_program, placed),
+            restart=functools.partial(self.restart_program, placed),
+        )
 
     def update_memory(self) -> dict[str, int]:
         """XLA's memory analysis of the compiled `update` in bytes: ``arguments``, ``outputs`` and
@@ -317,6 +347,16 @@ def make_train(
             episode_return=jnp.zeros((b,), jnp.float32),
             rng=rng,
             update=jnp.zeros((), jnp.int32),
+        )
+
+    def restart(benv: Env, runner: RunnerState) -> RunnerState:
+        rng, k_env = jax.random.split(runner.rng)
+        return runner.replace(
+            env_state=benv.reset(jax.random.split(k_env, b)),
+            carry=net.initial_carry(b),
+            resets=jnp.ones((b,), bool),
+            episode_return=jnp.zeros((b,), jnp.float32),
+            rng=rng,
         )
 
     def rollout_step(benv: Env, runner: RunnerState) -> tuple[RunnerState, Transition]:
@@ -452,8 +492,11 @@ def make_train(
         in_shardings=(replicated, runner_sharding),
         out_shardings=(runner_sharding, replicated),
     )
+    restart_jit = jax.jit(restart, in_shardings=(replicated, runner_sharding), out_shardings=runner_sharding)
 
     def train_scan(rng: jax.Array) -> tuple[RunnerState, dict[str, jnp.ndarray]]:
+        if config.episode_sets > 1:
+            raise ConfigError("train_scan runs one episode pool; episode_sets > 1 needs the host loop")
         return jax.lax.scan(lambda r, _: update(placed, r), init(placed, rng), None, config.num_updates)
 
     return Trainer(
@@ -467,6 +510,10 @@ def make_train(
         runner_sharding=runner_sharding,
         update_program=update_jit,
         env_arg=placed,
+        restart=functools.partial(restart_jit, placed),
+        init_program=init_jit,
+        restart_program=restart_jit,
+        env_sharding=replicated,
     )
 
 

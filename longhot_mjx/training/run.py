@@ -275,7 +275,20 @@ def run_training(
         save_config_json(env_config, out / "env_config.json")
 
     t_build = time.perf_counter()
-    if env is None:
+    sets, set_note = None, None
+    if config.episode_sets > 1:
+        from longhot_mjx.training.episode_sets import EpisodeSets, set_index, set_range
+
+        # The set of the update the run starts at (a resumed run continues on its checkpoint's set).
+        current = set_index(config, int(loaded[0].step) if loaded is not None else 0)
+        sets = EpisodeSets(config, workers=workers)
+        if env is not None and current == 0:
+            env = sets.env_from_pool(env.pool)
+        else:
+            env, _ = sets.env(current)
+        first, last = set_range(config, current)
+        set_note = f"episode set {current + 1} of {config.episode_sets}: episodes {first}..{last - 1}"
+    elif env is None:
         env = build_env(config, workers=workers)
     trainer = make_train(config, env, devices=use)
     base_key = jax.random.PRNGKey(config.seed)
@@ -307,6 +320,8 @@ def run_training(
         + (f"resumed at update {start}" if start else "from scratch")
         + f"; pool and trainer built in {time.perf_counter() - t_build:.1f} s"
     )
+    if set_note:
+        logger.message(set_note)
 
     stop = _StopFlag()
     in_main = threading.current_thread() is threading.main_thread()
@@ -319,6 +334,16 @@ def run_training(
     try:
         done_here = 0
         while int(runner.update) < config.num_updates:
+            if sets is not None and set_index(config, int(runner.update)) != current:
+                current = set_index(config, int(runner.update))
+                env, waited = sets.env(current)
+                trainer = trainer.with_env(env)
+                runner = trainer.restart(runner)
+                first, last = set_range(config, current)
+                logger.message(
+                    f"update {int(runner.update)}: episode set {current + 1} of {config.episode_sets} "
+                    f"(episodes {first}..{last - 1}; waited {waited:.1f} s for it)"
+                )
             t = time.perf_counter()
             runner, m = trainer.update(runner)
             metrics = {k: float(v) for k, v in jax.device_get(m).items()}
@@ -353,6 +378,8 @@ def run_training(
         for s, h in old.items():
             signal.signal(s, h)
         logger.close()
+        if sets is not None:
+            sets.close()
 
     total = time.perf_counter() - t0
     summary = {
