@@ -56,13 +56,21 @@ def main() -> None:
             bench_config(config, args)
 
 
+def scaled_minibatches(base, worlds: int) -> int:
+    """The config's minibatch size in worlds kept at `worlds` worlds (its own count at its own num_envs),
+    so that a row times the config's recipe: as many Adam steps per world as it trains with."""
+    per = base.num_envs // base.num_minibatches
+    if worlds % per:
+        raise SystemExit(f"--worlds {worlds} is not a multiple of the config's {per} worlds per minibatch")
+    return worlds // per
+
+
 def bench_config(path: str, args: argparse.Namespace) -> None:
     """Time (or, with ``--memory``, compile and measure) the updates of one train config."""
     base = load_train_config(path, [*args.overrides, f"num_episodes={args.episodes}"])
     env = build_env(base, workers=args.workers)
     for worlds in args.worlds:
-        minibatches = max(1, min(base.num_minibatches, worlds // 128))
-        cfg = dataclasses.replace(base, num_envs=worlds, num_minibatches=minibatches)
+        cfg = dataclasses.replace(base, num_envs=worlds, num_minibatches=scaled_minibatches(base, worlds))
         trainer = make_train(cfg, env)
         if args.memory:
             append_json_line(args.out, memory_row(cfg, trainer))

@@ -1,4 +1,5 @@
-"""bench/sweep_train.py's sweep files and pool sharing (configs only: nothing is sampled or trained)."""
+"""bench/sweep_train.py's sweep files and pool sharing, and bench/bench_train.py's minibatch sizes
+(configs only: nothing is sampled or trained)."""
 
 import importlib.util
 import sys
@@ -46,3 +47,16 @@ def test_every_recipe_sweep_loads_and_bad_files_are_refused(tmp_path):
     bad.write_text("base: configs/train/nomap.yaml\nvariants: {}\n")
     with pytest.raises(ConfigError, match="non-empty mapping 'variants'"):
         sweep.load_sweep(str(bad))
+
+
+def test_bench_train_times_the_configs_own_minibatch_size():
+    path = ROOT / "bench" / "bench_train.py"
+    spec = importlib.util.spec_from_file_location("bench_train_module", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    cfg = load_train_config(ROOT / "configs" / "train" / "oraclemap_occ_obj.yaml")
+    assert (cfg.num_envs, cfg.num_minibatches) == (2048, 64)
+    # The recipe's 32 worlds per minibatch at any --worlds: its own 64 at 2,048, 128 at 4,096.
+    assert [bench.scaled_minibatches(cfg, w) for w in (2048, 4096, 256)] == [64, 128, 8]
+    with pytest.raises(SystemExit, match="not a multiple"):
+        bench.scaled_minibatches(cfg, 100)
