@@ -9,22 +9,38 @@
 # (one GPU; the newest checkpoint of each run is evaluated). HTP uses the shipped checkpoints/closeness_cpu
 # (F_O) and checkpoints/objectnav (object-nav policy). Results go to OUT/<method>/metrics.json and the table
 # to OUT/table.md; a metrics.json already there is replaced. Set FLAT_EPISODES / HTP_EPISODES to change the
-# episode counts, HTP_BATCH the worlds HTP steps together.
+# episode counts, HTP_BATCH the worlds HTP steps together, HTP_PARTS to run each HTP evaluation as that many
+# parts in parallel processes (`--range`, joined by `longhot merge`: the same records; e.g. 15 on a 16-core
+# host, where one HTP process on m-ON uses about one core), CLOSENESS an F_O checkpoint for HTP.
 set -euo pipefail
 RUNS="${1:?usage: scripts/multion_3on.sh RUNS OUT}"
 OUT="${2:?usage: scripts/multion_3on.sh RUNS OUT}"
 FLAT="${FLAT_EPISODES:-1000}"
 HTPN="${HTP_EPISODES:-500}"
 HTPB="${HTP_BATCH:-16}"
+PARTS="${HTP_PARTS:-1}"
+FO=(${CLOSENESS:+--closeness "$CLOSENESS"})
 E=(--split test --seed 0)
 run() { python3 -m longhot_mjx.cli evaluate "$@"; }
+htp() {  # htp METHOD NAME: HTP_PARTS parts of HTP_EPISODES episodes in parallel, merged into OUT/NAME
+  local method=$1 name=$2 size=$(( (HTPN + PARTS - 1) / PARTS )) dirs=() a
+  for (( a = 0; a < HTPN; a += size )); do
+    local b=$(( a + size < HTPN ? a + size : HTPN ))
+    run --method "$method" "${FO[@]}" "${E[@]}" --episodes "$HTPN" --batch "$HTPB" --range "$a:$b" \
+      --out "$OUT/parts/$name/$a" > "$OUT/parts/$name.$a.log" 2>&1 &
+    dirs+=("$OUT/parts/$name/$a")
+  done
+  wait
+  python3 -m longhot_mjx.cli merge "${dirs[@]}" --out "$OUT/$name"
+}
 run --method scripted-multion "${E[@]}" --episodes "$FLAT" --out "$OUT/scripted"
 for k in nomap oraclemap_occ oraclemap_occ_obj; do
   run --method "${k//_/-}-multion" --checkpoint "$RUNS/${k}_multion" "${E[@]}" --episodes "$FLAT" --out "$OUT/$k"
 done
-run --method htp-nearest-frontier-multion "${E[@]}" --episodes "$HTPN" --batch "$HTPB" --out "$OUT/htp_nf"
-run --method htp-nearest-frontier-oracle-closeness-colour-nav-multion "${E[@]}" --episodes "$HTPN" \
-  --batch "$HTPB" --out "$OUT/htp_nf_oracle_colour"
+mkdir -p "$OUT/parts"
+htp htp-nearest-frontier-multion htp_nf
+FO=()  # the oracle-closeness variant has no F_O
+htp htp-nearest-frontier-oracle-closeness-colour-nav-multion htp_nf_oracle_colour
 python3 -m longhot_mjx.evaluation.multion \
   "Scripted (privileged)=$OUT/scripted/metrics.json" \
   "NoMap=$OUT/nomap/metrics.json" \

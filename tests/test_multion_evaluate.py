@@ -53,6 +53,29 @@ def test_a_range_gives_the_whole_runs_records(scripted, tmp_path):
     assert part["source"]["range"] == [BATCH, 2 * BATCH] and part["source"]["of"] == N
 
 
+def test_parts_merge_into_the_whole_run(scripted, tmp_path, capsys):
+    """`longhot merge` joins MultiON parts (run apart, e.g. in parallel processes) into the whole run."""
+    argv = ["evaluate", "--method", "scripted-multion", "--split", "test", "--episodes", str(N)]
+    argv += ["--seed", "0", "--batch", str(BATCH)]
+    for a, b in ((0, BATCH), (BATCH, N)):
+        assert cli.main([*argv, "--range", f"{a}:{b}", "--out", str(tmp_path / f"p{a}")]) == 0
+    capsys.readouterr()
+    parts = [str(tmp_path / f"p{BATCH}"), str(tmp_path / "p0")]
+    assert cli.main(["merge", *parts, "--out", str(tmp_path / "whole")]) == 0
+    assert "scripted-multion" in capsys.readouterr().out
+    merged = json.loads((tmp_path / "whole" / "metrics.json").read_text())
+    assert merged["task"] == "multion" and merged["records"] == scripted["records"]
+    assert merged["source"] == scripted["source"]
+    for k in ("success", "progress", "spl", "ppl", "found", "false_found", "steps"):
+        assert merged[k] == scripted[k], k
+    assert [p["range"] for p in merged["parts"]] == [[0, BATCH], [BATCH, N]]
+    bogus = json.loads((tmp_path / "p0" / "metrics.json").read_text())
+    (tmp_path / "bogus").mkdir()
+    (tmp_path / "bogus" / "metrics.json").write_text(json.dumps(dict(bogus, task="bogus")))
+    assert cli.main(["merge", str(tmp_path / "bogus"), parts[0], "--out", str(tmp_path / "m")]) == 2
+    assert "unknown task 'bogus'" in capsys.readouterr().err
+
+
 def test_other_tasks_flags_and_files_are_refused(tmp_path, capsys):
     base = ["evaluate", "--split", "test", "--episodes", "2", "--out", str(tmp_path / "o")]
     cases = [

@@ -58,7 +58,12 @@ def run(args: argparse.Namespace) -> int:
     doc = merge_docs(docs, [str(p) for p in paths], partial=args.partial)
     doc["command"] = shlex.join(["longhot", *getattr(args, "_argv", [])])  # the parts' are under "parts"
     write_json_or_keep(out, doc)
-    print(format_table([doc]))
+    if doc.get("task") == "multion":
+        from longhot_mjx.evaluation.multion import format_multion_table
+
+        print(format_multion_table([doc]))
+    else:
+        print(format_table([doc]))
     cover = doc["source"].get("range")
     what = f"part {cover[0]}:{cover[1]} of {doc['source']['of']}" if cover else "the whole evaluation"
     print(f"\n{doc['episodes']} episodes from {len(paths)} parts ({what}); wrote {out}")

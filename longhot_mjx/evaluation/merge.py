@@ -9,7 +9,10 @@ regenerated episode file are refused, naming the field) and that their ranges fo
 or overlap, then concatenates the records in episode order and recomputes the aggregate metrics. Parts that
 cover every episode give the whole evaluation's document (its source without a range); with
 ``partial=True``, parts that cover less give one larger part (range: first start to last stop), which
-merges again later. Each part's range, device, seconds and command stay under ``"parts"``.
+merges again later. Each part's range, device, seconds and command stay under ``"parts"``. MultiON
+documents (``"task": "multion"``) merge alike, with their own record fields and aggregates
+(`evaluation.multion.aggregate_multion`), so an HTP evaluation on m-ON can run as parts in parallel
+processes; a transport part and a MultiON part do not merge.
 """
 
 from __future__ import annotations
@@ -19,14 +22,22 @@ from collections.abc import Sequence
 from typing import Any
 
 from longhot_mjx.env.metrics import BINARY_METRICS, METRIC_NAMES, aggregate
+from longhot_mjx.env.multion import RECORD_NAMES as MULTION_RECORD_NAMES
 from longhot_mjx.errors import ConfigError
 
 #: Keys that every part must share (besides the episode source without its range).
 SHARED = ("method", "checkpoint", "env_config", "commit", "settings")
 #: Keys of a part's ``"htp"`` section that every part must share.
 HTP_SHARED = ("closeness", "object_nav", "exploration", "config")
-#: Number fields of every record (the metrics, the path length and steps, G_ref).
+#: Number fields of every record (the metrics, the path length and steps, G_ref), by task (a MultiON
+#: document says ``"task": "multion"``; a transport one has no task key).
 RECORD_NUMBERS = (*METRIC_NAMES, "g_pl", "steps", "g_ref")
+TASK_RECORD_NUMBERS = {"transport": RECORD_NUMBERS, "multion": (*MULTION_RECORD_NAMES, "g_ref")}
+
+
+def task_of(doc: dict[str, Any]) -> str:
+    """The task of a metrics document: ``"multion"`` or ``"transport"``."""
+    return doc.get("task", "transport")
 
 
 def _is_int(v: Any) -> bool:
@@ -75,6 +86,9 @@ def check_part(doc: Any, name: str) -> tuple[int, int, int]:
         isinstance(doc["parts"], list) and all(isinstance(p, dict) for p in doc["parts"])
     ):
         raise ConfigError(f"{name}: field 'parts' must be a list of JSON objects")
+    if task_of(doc) not in TASK_RECORD_NUMBERS:
+        raise ConfigError(f"{name}: unknown task {doc['task']!r}; known: {', '.join(TASK_RECORD_NUMBERS)}")
+    numbers = TASK_RECORD_NUMBERS[task_of(doc)]
     start, stop, of = _range(doc, name)
     for i, rec in enumerate(doc["records"]):
         where = f"{name}: records[{i}]"
@@ -83,7 +97,7 @@ def check_part(doc: Any, name: str) -> tuple[int, int, int]:
         for key in ("episode_id", "scene_id"):
             if not isinstance(rec.get(key), str):
                 raise ConfigError(f"{where}: field {key!r} is missing or not a string")
-        for key in RECORD_NUMBERS:
+        for key in numbers:
             if not _is_number(rec.get(key)):
                 raise ConfigError(f"{where}: field {key!r} is missing or not a finite number")
         for key in BINARY_METRICS:
@@ -139,6 +153,8 @@ def merge_docs(
     expected = begin
     seen: dict[str, str] = {}
     for doc, name, (start, stop, of) in parts:
+        if task_of(doc) != task_of(first):
+            raise ConfigError(f"{name}: a {task_of(doc)} evaluation, {first_name} a {task_of(first)} one")
         for key in SHARED:
             field = first_difference(doc.get(key), first.get(key), key)
             if field:
@@ -185,7 +201,8 @@ def merge_docs(
 
     records = [r for doc, _, _ in parts for r in doc["records"]]
     devices = sorted({doc["device"] for doc, _, _ in parts})
-    merged: dict[str, Any] = {
+    merged: dict[str, Any] = {"task": "multion"} if task_of(first) == "multion" else {}
+    merged |= {
         "method": first["method"],
         "checkpoint": first["checkpoint"],
         "episodes": len(records),
@@ -196,7 +213,12 @@ def merge_docs(
     }
     if "settings" in first:
         merged["settings"] = first["settings"]
-    merged.update(aggregate(records))
+    if task_of(first) == "multion":
+        from longhot_mjx.evaluation.multion import aggregate_multion
+
+        merged.update(aggregate_multion(records))
+    else:
+        merged.update(aggregate(records))
     merged["seconds"] = round(sum(float(doc.get("seconds", 0.0)) for doc, _, _ in parts), 2)
     merged["records"] = records
     if "htp" in first:
