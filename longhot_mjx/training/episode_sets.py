@@ -19,9 +19,9 @@ rebuilds the set of its checkpoint's update, so it continues as the uninterrupte
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
 import functools
+import threading
 import time
 from typing import Any
 
@@ -85,6 +85,28 @@ def uniform_pool(pool: Any, shape: tuple[int, int]) -> Any:
     return pool.replace(**changes)
 
 
+class _Build(threading.Thread):
+    """One set's pool built in a daemon thread (a run that stops mid-set does not wait for the next set at
+    exit); `result()` joins it and returns the pool or raises what the build raised."""
+
+    def __init__(self, fn, *args) -> None:
+        super().__init__(daemon=True, name="episode-set")
+        self._fn, self._args, self._value, self._error = fn, args, None, None
+        self.start()
+
+    def run(self) -> None:
+        try:
+            self._value = self._fn(*self._args)
+        except BaseException as err:  # re-raised in the caller by result()
+            self._error = err
+
+    def result(self) -> Any:
+        self.join()
+        if self._error is not None:
+            raise self._error
+        return self._value
+
+
 @dataclasses.dataclass
 class EpisodeSets:
     """The episode pools of one run's sets (host): `env(i)` is set i's training env, and the next set is
@@ -95,8 +117,7 @@ class EpisodeSets:
     config: Any
     workers: int = 1
     shape: tuple[int, int] = (0, 0)
-    _pending: dict[int, concurrent.futures.Future] = dataclasses.field(default_factory=dict)
-    _executor: concurrent.futures.ThreadPoolExecutor | None = None
+    _pending: dict[int, _Build] = dataclasses.field(default_factory=dict)
 
     def _build(self, index: int) -> Any:
         from longhot_mjx.training.ppo import load_task_config
@@ -111,9 +132,7 @@ class EpisodeSets:
         """Start building set `index` in the background (no-op past the last set or if under way)."""
         if index >= self.config.episode_sets or index in self._pending:
             return
-        if self._executor is None:
-            self._executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="episode-sets")
-        self._pending[index] = self._executor.submit(self._build, index)
+        self._pending[index] = _Build(self._build, index)
 
     def pool(self, index: int) -> tuple[Any, float]:
         """Set `index`'s uniform pool and the seconds spent waiting for it; prefetches set index + 1."""
@@ -149,13 +168,8 @@ class EpisodeSets:
         return agent_kind(self.config.agent).make_env(pool, load_task_config(self.config)), waited
 
     def close(self) -> None:
-        """Drop pending builds (a running one finishes in its thread) and stop the thread."""
-        for fut in self._pending.values():
-            fut.cancel()
+        """Forget pending builds: their daemon threads finish or die with the process."""
         self._pending.clear()
-        if self._executor is not None:
-            self._executor.shutdown(wait=False, cancel_futures=True)
-            self._executor = None
 
 
 __all__ = [
