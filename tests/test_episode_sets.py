@@ -16,6 +16,8 @@ from longhot_mjx.env.multion_pool import build_multion_pool
 from longhot_mjx.env.pool import FAR
 from longhot_mjx.errors import ConfigError
 from longhot_mjx.scenes.multion_episodes import sample_multion_episodes
+from longhot_mjx.scenes.occupancy import grid_shape_of
+from longhot_mjx.scenes.splits import load_grid, load_plan, scene_seeds
 from longhot_mjx.training.episode_sets import (
     EpisodeSets,
     set_index,
@@ -78,6 +80,16 @@ def test_samplers_take_a_range_of_the_same_stream():
     assert part[0].episode_id.endswith("000003")
     with pytest.raises(ConfigError, match="start"):
         sample_multion_episodes("train", 2, 3, 0, start=-1)
+
+
+def test_the_split_shape_bounds_its_grids_and_is_read_from_the_plans():
+    family, seeds = scene_seeds("train")
+    shapes = [load_grid(family, int(s)).navigable.shape for s in seeds[:6]]
+    h, w = split_grid_shape("train")
+    assert all(a <= h and b <= w for a, b in shapes)
+    for s, shape in zip(seeds[:6], shapes, strict=True):
+        plan = load_plan(family, int(s))
+        assert grid_shape_of(plan.width, plan.depth) == shape
 
 
 def test_uniform_pool_pads_the_grids_and_drops_the_ids():

@@ -40,6 +40,14 @@ def box_distances(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     return out
 
 
+def grid_shape_of(width: float, depth: float, cell_size: float = 0.1, pad: float = 0.2) -> tuple[int, int]:
+    """(H, W) of the grid over ``[-pad, width + pad] x [-pad, depth + pad]`` (`cell_centres`'s), without
+    building it."""
+    nx = int(np.ceil((width + 2 * pad) / cell_size - 1e-9))
+    ny = int(np.ceil((depth + 2 * pad) / cell_size - 1e-9))
+    return ny, nx
+
+
 def cell_centres(
     width: float, depth: float, cell_size: float = 0.1, pad: float = 0.2
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -50,8 +58,7 @@ def cell_centres(
       inside the apartment.
     """
     origin = np.array([-pad, -pad])
-    nx = int(np.ceil((width + 2 * pad) / cell_size - 1e-9))
-    ny = int(np.ceil((depth + 2 * pad) / cell_size - 1e-9))
+    ny, nx = grid_shape_of(width, depth, cell_size, pad)
     xs = origin[0] + (np.arange(nx) + 0.5) * cell_size
     ys = origin[1] + (np.arange(ny) + 0.5) * cell_size
     pts = np.stack(np.meshgrid(xs, ys, indexing="xy"), axis=-1)

@@ -59,10 +59,13 @@ def grid_shape(pool: Any) -> tuple[int, int]:
 def split_grid_shape(split: str, cell_size: float = 0.1) -> tuple[int, int]:
     """The largest (rows, columns) of the occupancy grids of `split`'s scenes: every pool of episodes of
     the split fits it (a pool's grids are its episodes' scene grids, padded to the largest)."""
-    from longhot_mjx.scenes.splits import load_grid, scene_seeds
+    from longhot_mjx.scenes.occupancy import grid_shape_of
+    from longhot_mjx.scenes.splits import load_plan, scene_seeds
 
     family, seeds = scene_seeds(split)
-    shapes = [load_grid(family, int(seed), cell_size).navigable.shape for seed in seeds]
+    # The grids' shapes from the plans' extents (`OccupancyGrid.from_plan` rasterises the same extent).
+    plans = [load_plan(family, int(seed)) for seed in seeds]
+    shapes = [grid_shape_of(p.width, p.depth, cell_size) for p in plans]
     return max(h for h, _ in shapes), max(w for _, w in shapes)
 
 
