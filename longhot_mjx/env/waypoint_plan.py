@@ -120,14 +120,6 @@ def local_grid(pool: EpisodePool, world: WorldState, cells: int) -> tuple[jnp.nd
     return free & inside, corner.astype(jnp.float32)
 
 
-def cell_centres(corner: jnp.ndarray, cells: int, cell_size: float) -> jnp.ndarray:
-    """float32 (cells, cells, 2) world (x, y) of the crop's cell centres."""
-    k = (jnp.arange(cells, dtype=jnp.float32) + 0.5) * cell_size
-    x = jnp.broadcast_to(corner[0] + k[None, :], (cells, cells))
-    y = jnp.broadcast_to(corner[1] + k[:, None], (cells, cells))
-    return jnp.stack([x, y], axis=-1)
-
-
 #: The 8 moves (dy, dx) of the relaxation and their lengths in cells.
 _MOVES = tuple((dy, dx, math.hypot(dy, dx)) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx)
 
@@ -173,14 +165,17 @@ def make_plan(
     """The `Plan` of `decision` (int ()) from `world` (see the module docstring)."""
     point, act = decode_decision(decision, world.pose, num_bins, bin_range)
     free, corner = local_grid(pool, world, cells)
-    centres = cell_centres(corner, cells, pool.cell_size)
-    d2 = jnp.sum((centres - point) ** 2, axis=-1)
+    # Squared distances from the bin's point to the cell centres, as an outer sum (a reduction over a
+    # trailing axis of 2 is slow on XLA's CPU backend).
+    k = (jnp.arange(cells, dtype=jnp.float32) + 0.5) * pool.cell_size
+    d2 = ((corner[1] + k - point[1]) ** 2)[:, None] + ((corner[0] + k - point[0]) ** 2)[None, :]
     d2 = jnp.where(free, d2, jnp.inf)
     # No free cell at all (cannot happen where the agent stands on navigable floor): the agent's own cell.
     flat = jnp.where(jnp.any(free), jnp.argmin(d2), (cells // 2) * cells + cells // 2)
     source = (jnp.arange(cells * cells) == flat).reshape(cells, cells)
     field = distance_field(free, source, pool.cell_size, iterations)
-    return Plan(target=centres.reshape(-1, 2)[flat], act=act, field=field, corner=corner)
+    target = corner + (jnp.stack([flat % cells, flat // cells]).astype(jnp.float32) + 0.5) * pool.cell_size
+    return Plan(target=target.astype(jnp.float32), act=act, field=field, corner=corner)
 
 
 def field_value(plan: Plan, xy: jnp.ndarray, cell_size: float) -> jnp.ndarray:
