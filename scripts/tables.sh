@@ -18,7 +18,7 @@ table results/standard_long_hot.md "Standard Long-HOT (default test episodes, K 
   "HTP-NearestFrontier, oracle closeness, colour object-nav=$R/htp_nf_oracle_closeness_colour_nav/metrics.json" \
   "HTP-NearestFrontier, F_O (CPU, 25 min), colour object-nav=$R/htp_nf_learned_closeness_colour_nav/metrics.json" \
   "HTP-NearestFrontier, F_O (CPU, 25 min), PPO object-nav (first run) (paper 52)=$R/htp_nf/metrics.json" \
-  "HTP-NearestFrontier, F_O (GPU), PPO object-nav (recipe) (paper 52)=$R/htp_nf_fo_gpu_parts/0_100/metrics.json" \
+  "HTP-NearestFrontier, F_O (GPU), PPO object-nav (recipe), first 300 (paper 52)=$R/htp_nf_fo_gpu_parts/0_300/metrics.json" \
   "HTP-CNN, F_E and F_O (CPU, 25 min each), PPO object-nav (first run) (paper 56)=$R/htp_cnn/metrics.json" \
   "HTP-GCN, F_E-GCN (CPU), F_A and F_O (CPU), PPO object-nav (first run) (paper 59)=$R/htp_gcn/metrics.json" \
   "NoMap, first run (PPO, 39.8M steps, float16; replaced) (paper 43)=$R/nomap/metrics.json" \
