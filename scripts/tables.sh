@@ -56,5 +56,5 @@ table results/standard_early_termination.md "Early termination (default test epi
   "ProjNeuralMap (trained without the rule) (paper 0.1)=$R/projneuralmap_early_termination/metrics.json" \
   "OracleMap (Occ+Obj) (PPO recipe, 23.1M steps; trained without the rule, with r_fpd) (paper 6.4)=$R/oraclemap_occ_obj_early_termination/metrics.json" \
   "HTP-NearestFrontier, F_O (GPU), PPO object-nav (recipe), first 200=$R/htp_nf_fo_gpu_early_termination_0_200/metrics.json" \
-  "HTP-NearestFrontier as above with htp.closeness_threshold=0.8, first 100=$R/htp_nf_fo_gpu_early_termination_th08_0_100/metrics.json" \
+  "HTP-NearestFrontier as above, closeness threshold 0.8, first 100=$R/htp_nf_fo_gpu_early_termination_th08_0_100/metrics.json" \
   "HTP-GCN, F_E-GCN (CPU), F_A and F_O (CPU), PPO object-nav (paper 54)=$R/htp_gcn_early_termination/metrics.json"
