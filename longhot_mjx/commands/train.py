@@ -68,8 +68,8 @@ def run(args: argparse.Namespace) -> int:
 
     from longhot_mjx.commands.common import check_out
     from longhot_mjx.errors import ConfigError
-    from longhot_mjx.training.ppo import load_train_config
     from longhot_mjx.training.run import run_training, saved_train_config
+    from longhot_mjx.training.train_config import load_train_config
 
     check_out(args.out)
     if args.config is None:

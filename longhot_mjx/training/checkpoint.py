@@ -51,7 +51,8 @@ from longhot_mjx.config import config_from_dict, to_dict
 from longhot_mjx.env.config import EnvConfig
 from longhot_mjx.env.objectnav import ObjectNavConfig
 from longhot_mjx.errors import CheckpointError, LongHotError
-from longhot_mjx.training.ppo import RunnerState, TrainConfig, Trainer, make_optimizer
+from longhot_mjx.training.ppo import RunnerState, Trainer, make_optimizer
+from longhot_mjx.training.train_config import TrainConfig
 
 #: How a checkpoint may store its floating-point parameters (float32: as trained).
 PARAMS_DTYPES = ("float32", "float16")

@@ -29,6 +29,7 @@ import numpy as np
 
 from longhot_mjx.agents.kinds import agent_kind
 from longhot_mjx.env.pool import FAR
+from longhot_mjx.training.train_config import load_task_config
 
 #: The pool fields laid out on the episode's grid (trailing axes H, W) and their padding values.
 GRID_FILLS = {
@@ -123,8 +124,6 @@ class EpisodeSets:
     _pending: dict[int, _Build] = dataclasses.field(default_factory=dict)
 
     def _build(self, index: int) -> Any:
-        from longhot_mjx.training.ppo import load_task_config
-
         kind = agent_kind(self.config.agent)
         env_config = load_task_config(self.config)
         k = kind.task.episode_objects(self.config, env_config)
@@ -157,16 +156,12 @@ class EpisodeSets:
     def env_from_pool(self, pool: Any) -> Any:
         """Set 0's training env on `pool`, already built by the caller (e.g. shared by a sweep's runs);
         prefetches set 1."""
-        from longhot_mjx.training.ppo import load_task_config
-
         self.prefetch(1)
         pool = uniform_pool(pool, self._shape(pool))
         return agent_kind(self.config.agent).make_env(pool, load_task_config(self.config))
 
     def env(self, index: int) -> tuple[Any, float]:
         """Set `index`'s training env (the task's env on its pool) and the seconds waited for it."""
-        from longhot_mjx.training.ppo import load_task_config
-
         pool, waited = self.pool(index)
         return agent_kind(self.config.agent).make_env(pool, load_task_config(self.config)), waited
 

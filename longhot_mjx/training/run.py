@@ -47,7 +47,8 @@ from longhot_mjx.files import (
     write_json,
 )
 from longhot_mjx.training.distributed import any_process, barrier, is_primary
-from longhot_mjx.training.ppo import TrainConfig, build_env, load_task_config, make_train
+from longhot_mjx.training.ppo import make_train
+from longhot_mjx.training.train_config import TrainConfig, build_env, load_task_config
 
 CHECKPOINT_RE = re.compile(r"^update_(\d{8})$")
 #: Temporaries of checkpoint writes by earlier versions (``.update_NNNNNNNN.XXXXXXXX.tmp``, ``.old``).
