@@ -1,14 +1,15 @@
 #!/bin/bash
 # Regenerate the markdown tables of results/ from their metrics.json files and the intros in results/intros/
-# (python -m longhot_mjx.evaluation.report for each table). A row whose metrics.json is absent is left out,
-# with a line saying so. Usage: bash scripts/tables.sh   (from the repository root; host only, seconds)
+# (python -m longhot_mjx.evaluation.report for each table; LABEL=PATH splits at the last "=", so a label
+# may hold one). A row whose metrics.json is absent is left out, with a line saying so.
+# Usage: bash scripts/tables.sh   (from the repository root; host only, seconds)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 table() {  # table OUT TITLE INTRO LABEL=PATH...
   local out=$1 title=$2 intro=$3; shift 3
   local rows=()
   for spec in "$@"; do
-    if [ -f "${spec#*=}" ]; then rows+=("$spec"); else echo "$out: no ${spec#*=}, row '${spec%%=*}' left out"; fi
+    if [ -f "${spec##*=}" ]; then rows+=("$spec"); else echo "$out: no ${spec##*=}, row '${spec%=*}' left out"; fi
   done
   python -m longhot_mjx.evaluation.report --out "$out" --title "$title" --intro "$(cat "$intro")" "${rows[@]}"
 }

@@ -61,6 +61,9 @@ def test_report_entry_point_writes_the_file(tmp_path, capsys):
     assert main(["--out", str(out), "--title", "Standard", "--intro", "Why.", f"NoMap={m}"]) == 0
     text = out.read_text()
     assert text.startswith("# Standard\n\nWhy.\n\n| | Method |") and "| 1 | NoMap | 10 |" in text
+    # A label may hold "=" (an override in its name): the entry splits at the last one.
+    assert main(["--out", str(out), "--title", "x", f"NoMap, htp.closeness_threshold=0.8={m}"]) == 0
+    assert "| 1 | NoMap, htp.closeness_threshold=0.8 | 10 |" in out.read_text()
     assert main(["--out", str(out), "--title", "x", "nolabel"]) == 2
     assert "LABEL=METRICS_JSON" in capsys.readouterr().err
 

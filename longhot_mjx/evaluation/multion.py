@@ -219,7 +219,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     labels, docs = [], []
     try:
         for e in args.entries:
-            label, sep, path = e.partition("=")
+            label, sep, path = e.rpartition("=")  # a label may hold "=", a path does not
             if not sep or not label or not path:
                 raise LongHotError(f"{e!r} is not LABEL=METRICS_JSON")
             labels.append(label)

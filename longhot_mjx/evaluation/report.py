@@ -101,7 +101,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     entries = []
     for e in args.entries:
-        label, sep, path = e.partition("=")
+        label, sep, path = e.rpartition("=")  # a label may hold "=", a path does not
         if not sep or not label or not path:
             print(f"report: error: {e!r} is not LABEL=METRICS_JSON", file=sys.stderr)
             return 2
