@@ -124,21 +124,25 @@ def local_grid(pool: EpisodePool, world: WorldState, cells: int) -> tuple[jnp.nd
 _MOVES = tuple((dy, dx, math.hypot(dy, dx)) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx)
 
 
+def relax_sweep(f: jnp.ndarray, free: jnp.ndarray, cell_size: float) -> jnp.ndarray:
+    """One sweep of `distance_field`'s relaxation: float32 (F, F) field `f` with every free cell lowered to
+    its best 8-neighbour's value plus the move (1 or sqrt(2) cells of `cell_size` m)."""
+    n = free.shape[0]
+    p = jnp.pad(f, 1, constant_values=UNREACHED)
+    best = f
+    for dy, dx, length in _MOVES:
+        best = jnp.minimum(best, p[1 + dy : 1 + dy + n, 1 + dx : 1 + dx + n] + length * cell_size)
+    return jnp.where(free, jnp.minimum(best, UNREACHED), UNREACHED)
+
+
 def distance_field(free: jnp.ndarray, source: jnp.ndarray, cell_size: float, iterations: int) -> jnp.ndarray:
     """float32 (F, F) geodesic distance (m) to the cells of bool `source` over the `free` cells.
 
-    8-connected moves of 1 and sqrt(2) cells, relaxed until nothing changes or after `iterations` sweeps
-    (a sweep lets distances travel one cell further); blocked and unreached cells hold `UNREACHED`.
+    8-connected moves of 1 and sqrt(2) cells, relaxed (`relax_sweep`) until nothing changes or after
+    `iterations` sweeps (a sweep lets distances travel one cell further); blocked and unreached cells hold
+    `UNREACHED`.
     """
     f0 = jnp.where(source & free, 0.0, UNREACHED).astype(jnp.float32)
-    n = free.shape[0]
-
-    def sweep(f: jnp.ndarray) -> jnp.ndarray:
-        p = jnp.pad(f, 1, constant_values=UNREACHED)
-        best = f
-        for dy, dx, length in _MOVES:
-            best = jnp.minimum(best, p[1 + dy : 1 + dy + n, 1 + dx : 1 + dx + n] + length * cell_size)
-        return jnp.where(free, jnp.minimum(best, UNREACHED), UNREACHED)
 
     def cond(carry):
         _, changed, i = carry
@@ -146,7 +150,7 @@ def distance_field(free: jnp.ndarray, source: jnp.ndarray, cell_size: float, ite
 
     def body(carry):
         f, _, i = carry
-        g = sweep(f)
+        g = relax_sweep(f, free, cell_size)
         return g, jnp.any(g < f), i + 1
 
     f, _, _ = jax.lax.while_loop(cond, body, (f0, jnp.ones((), bool), jnp.zeros((), jnp.int32)))
@@ -245,4 +249,5 @@ __all__ = [
     "local_grid",
     "make_plan",
     "plan_action",
+    "relax_sweep",
 ]
