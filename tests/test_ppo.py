@@ -161,6 +161,20 @@ def test_train_configs_load(name):
             assert env.map_size == 32
 
 
+def test_nomap_128_config_is_the_recipe_at_half_the_worlds():
+    """configs/train/nomap_128.yaml differs from nomap.yaml only in resolution, worlds and minibatches, so a
+    minibatch stays 32 worlds and the Adam steps per env step stay the recipe's."""
+    a, b = load_train_config(CONFIGS / "nomap.yaml"), load_train_config(CONFIGS / "nomap_128.yaml")
+    assert b.num_envs // b.num_minibatches == a.num_envs // a.num_minibatches == 32
+    assert (b.num_envs, b.num_minibatches) == (1024, 32)
+    skip = {"num_envs", "num_minibatches", "env_overrides"}
+    same = {f.name for f in dataclasses.fields(a)} - skip
+    assert {k: getattr(b, k) for k in same} == {k: getattr(a, k) for k in same}
+    ea, eb = load_task_config(a), load_task_config(b)
+    assert (ea.resolution, eb.resolution) == (64, 128)
+    assert dataclasses.replace(eb, resolution=64) == ea
+
+
 def test_bad_train_configs_raise(tmp_path):
     with pytest.raises(ConfigError, match="num_minibatches"):
         load_train_config(CONFIGS / "nomap.yaml", ["num_envs=6"])
