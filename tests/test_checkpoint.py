@@ -279,7 +279,7 @@ def test_shipped_checkpoints_stay_small():
     assert total <= 40_000_000, f"checkpoints/ holds {total / 1e6:.1f} MB"
     flat = ("nomap", "oraclemap_occ", "oraclemap_occ_obj", "objectnav")
     assert {n: read_checkpoint_info(root / n).params_dtype for n in flat} == dict.fromkeys(flat, "float16")
-    assert not any(read_checkpoint_info(root / n).resumable for n in ("nomap", "oraclemap_occ", "objectnav"))
+    assert not any(read_checkpoint_info(root / n).resumable for n in flat)
 
 
 def test_float16_export_halves_the_size_and_keeps_the_policy(saved, tmp_path):
