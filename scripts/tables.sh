@@ -24,6 +24,7 @@ table results/standard_long_hot.md "Standard Long-HOT (default test episodes, K 
   "HTP-CNN, F_E and F_O (CPU, 25 min each), PPO object-nav (first run) (paper 56)=$R/htp_cnn/metrics.json" \
   "HTP-GCN, F_E-GCN (CPU), F_A and F_O (CPU), PPO object-nav (first run) (paper 59)=$R/htp_gcn/metrics.json" \
   "HTP-CNN, F_E and F_O (GPU), PPO object-nav (recipe), first 100 (paper 56)=$R/htp_cnn_fe_gpu_0_100/metrics.json" \
+  "HTP-CNN as above, random exploration scores (ablation), first 100=$R/htp_cnn_random_scores_0_100/metrics.json" \
   "NoMap, first run (PPO, 39.8M steps, float16; replaced) (paper 43)=$R/nomap/metrics.json" \
   "NoMap (PPO recipe, 19.7M steps, float16) (paper 43)=$R/nomap_recipe/metrics.json" \
   "NoMap at 128 x 128 (PPO recipe, 12.7M steps, float16; not shipped) (paper 43 at 256 x 256)=$R/nomap_128/metrics.json" \
