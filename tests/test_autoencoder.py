@@ -221,6 +221,7 @@ TINY = [
 ]
 
 
+@pytest.mark.slow
 def test_entry_point_writes_checkpoint_metrics_and_a_picture(tmp_path, capsys):
     from longhot_mjx.viz import reconstructions
 

@@ -154,6 +154,7 @@ def test_scripted_evaluation_reproduces_the_committed_numbers(tmp_path):
     assert doc["env_config"] == committed["env_config"]
 
 
+@pytest.mark.slow
 def test_ranges_evaluated_apart_merge_into_the_whole_run(tmp_path, capsys):
     """Parts of an evaluation (`--range`) give the whole run's records; `longhot merge` joins them."""
     from pathlib import Path

@@ -29,6 +29,7 @@ TINY = [
 ]
 
 
+@pytest.mark.slow
 def test_tiny_run_writes_checkpoint_and_metrics(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["--config", str(CONFIG), "--out", str(out), *TINY]) == 0

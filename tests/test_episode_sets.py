@@ -106,6 +106,7 @@ def test_uniform_pool_pads_the_grids_and_drops_the_ids():
         uniform_pool(pool, (h - 1, w))
 
 
+@pytest.mark.slow
 def test_sets_hold_their_ranges_and_switch_without_recompiling():
     cfg = _config()
     sets = EpisodeSets(cfg)
@@ -137,6 +138,7 @@ def _rows(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_run_over_two_sets_and_resume_on_the_second(tmp_path, capsys):
     out = tmp_path / "run"
     args = [

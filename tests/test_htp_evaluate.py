@@ -191,6 +191,7 @@ class AlwaysDelegate:
         return HTPDecision(action=DELEGATE, nav_target=1, nav_reset=False, info={})
 
 
+@pytest.mark.slow
 def test_pooling_episodes_in_chunks_changes_no_record(tmp_path, monkeypatch):
     import longhot_mjx.evaluation.htp as htp
     import longhot_mjx.evaluation.htp_hosts as hosts

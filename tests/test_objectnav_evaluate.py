@@ -54,6 +54,7 @@ def test_objectnav_evaluation_records_each_task_deterministically(nav_checkpoint
     assert [r["path_length"] for r in other] != [r["path_length"] for r in records]  # sampled actions
 
 
+@pytest.mark.slow
 def test_objectnav_command_writes_metrics_and_refuses_what_does_not_apply(nav_checkpoint, tmp_path, capsys):
     argv = ["evaluate", "--method", "objectnav", "--checkpoint", str(nav_checkpoint), "--split", "test"]
     argv += ["--episodes", "1", "--workers", "1", "--batch", "8"]

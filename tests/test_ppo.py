@@ -48,7 +48,6 @@ def trained(trainer):
     return trainer.train(jax.random.PRNGKey(0))
 
 
-@pytest.mark.slow
 def test_tiny_run_learns_to_pick(trained):
     # The first update's rollout is the untrained (near-uniform) policy: it seldom walks to the target and
     # picks it (return ~0.5-0.8). Picking is worth r_pick = 1 plus 0.75 of d2o shaping, and carrying the
@@ -113,6 +112,7 @@ class DictCarryNet(ActorCritic):
         return {"h": super().initial_carry(batch), "n": jnp.zeros((batch, 3), jnp.float32)}
 
 
+@pytest.mark.slow
 def test_pytree_carry_gives_the_same_update(trainer):
     """A pytree carry (init, rollout, minibatch selection, gradient slices) trains exactly as the (B, H)
     array the flat agents use: same parameters, losses and GRU state."""
@@ -191,7 +191,6 @@ def test_bad_train_configs_raise(tmp_path):
         )
 
 
-@pytest.mark.slow
 def test_checkpoint_resume_and_evaluate(trainer, trained, tmp_path):
     runner, _ = trained
     env_config = trainer.env.unwrapped.config

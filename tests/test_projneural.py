@@ -184,8 +184,7 @@ def _tiny_run(lr: float):
     return trainer, runner, hist
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("lr", [1e-3, 1e-9])
+@pytest.mark.parametrize("lr", [1e-3, pytest.param(1e-9, marks=pytest.mark.slow)])
 def test_tiny_run_learns_and_not_without_a_learning_rate(lr, tmp_path):
     trainer, runner, hist = _tiny_run(lr)
     untrained, final = mean_return(hist[:5]), mean_return(hist[-5:])

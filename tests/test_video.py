@@ -46,6 +46,7 @@ def read_frames(path):
     return frames
 
 
+@pytest.mark.slow
 def test_cli_writes_video_of_the_evaluated_episode(tmp_path):
     from longhot_mjx.commands.show import render_start_view
     from longhot_mjx.scenes.episodes import sample_episodes
@@ -210,6 +211,7 @@ def test_mp4_writer_is_atomic(tmp_path):
     assert not (tmp_path / "empty.mp4").exists()
 
 
+@pytest.mark.slow
 def test_pooling_episodes_in_chunks_changes_no_record(monkeypatch, tmp_path):
     from longhot_mjx.evaluation.evaluate import evaluate_episodes
     from longhot_mjx.evaluation.rollout import pool_chunks

@@ -262,8 +262,7 @@ def _tiny_run(lr: float):
     return trainer, runner, hist
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("lr", [3e-3, 1e-9])
+@pytest.mark.parametrize("lr", [3e-3, pytest.param(1e-9, marks=pytest.mark.slow)])
 def test_tiny_run_learns_and_not_without_a_learning_rate(lr, tmp_path):
     # Untrained (near-uniform over 200 decisions) it picks the target in ~10% of episodes, return ~-0.25;
     # learning to choose Pickup on a bin near the target and then bins towards the goal adds ~1.1-1.4 and
