@@ -3,13 +3,15 @@ tiny run on the tiny flat must learn to walk to its target and call FOUND, and i
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from longhot_mjx.agents.networks import NetworkConfig
+from longhot_mjx.agents.networks import NetworkConfig, init_params, observation_spec
 from longhot_mjx.env.multion import MultiONConfig, MultiONEnv
 from longhot_mjx.errors import CheckpointError, ConfigError
 from longhot_mjx.evaluation.multion import evaluate_multion_pool
@@ -118,3 +120,60 @@ def test_tiny_run_learns_to_find(trainer, tmp_path):
         evaluate_multion_pool("oraclemap-occ-multion", env.pool, env.config, checkpoint=str(path))
     with pytest.raises(CheckpointError, match="needs a checkpoint"):
         evaluate_multion_pool("nomap-multion", env.pool, env.config)
+
+
+def test_projneuralmap_multion_config_and_inputs():
+    # ProjNeuralMap on 3-ON: the transport ProjNeuralMap's network and map with the target one-hot, trained
+    # as the other 3-ON agents (ten episode sets, the recipe), reading RGB-D and odometry.
+    cfg = load_train_config(CONFIGS / "projneuralmap_multion.yaml")
+    pnm = load_train_config(CONFIGS / "projneuralmap.yaml")
+    assert cfg.agent == "projneuralmap_multion" and cfg.episode_sets == 10 and cfg.grad_microbatches == 2
+    assert cfg.network == pnm.network
+    assert (cfg.num_envs, cfg.num_steps, cfg.num_minibatches, cfg.total_env_steps) == (
+        2048,
+        128,
+        64,
+        40_000_000,
+    )
+    env = load_task_config(cfg)
+    assert isinstance(env, MultiONConfig) and env.render and env.oracle_map == "none" and env.num_objects == 3
+    small = MultiONConfig(num_objects=3, resolution=16, render=True)
+    assert set(observation_spec("projneuralmap_multion", small)) == {
+        "rgb",
+        "depth",
+        "prev_action",
+        "target",
+        "odometry",
+    }
+    net_cfg = dataclasses.replace(
+        pnm.network,
+        hidden_size=32,
+        visual_features=32,
+        map_features=32,
+        neural_map_cells=18,
+        neural_map_crop=9,
+        cnn_padding="SAME",
+    )
+    net, params = init_params("projneuralmap_multion", net_cfg, small, jax.random.PRNGKey(0))
+    rng = np.random.default_rng(0)
+    obs = {
+        "rgb": jnp.asarray(rng.integers(0, 255, (2, 3, 16, 16, 3)), jnp.uint8),
+        "depth": jnp.asarray(rng.uniform(0.5, 4.0, (2, 3, 16, 16, 1)), jnp.float32),
+        "prev_action": jnp.zeros((2, 3), jnp.int32),
+        "target": jnp.zeros((2, 3, 8)).at[..., 2].set(1.0),
+        "odometry": jnp.asarray(rng.uniform(-1, 1, (2, 3, 3)), jnp.float32),
+    }
+    out, logits, value = net.apply(params, net.initial_carry(3), obs, jnp.zeros((2, 3), bool).at[0].set(True))
+    assert logits.shape == (2, 3, 4) and value.shape == (2, 3) and float(out["map"].max()) > 0
+    # Another target changes the policy: the one-hot is read.
+    other = dict(obs, target=jnp.zeros((2, 3, 8)).at[..., 5].set(1.0))
+    assert (
+        float(
+            jnp.abs(net.apply(params, net.initial_carry(3), other, jnp.zeros((2, 3), bool))[1] - logits).max()
+        )
+        > 0
+    )
+    with pytest.raises(ConfigError, match="oracle_map"):
+        load_task_config(
+            load_train_config(CONFIGS / "projneuralmap_multion.yaml", ["env_overrides=[oracle_map=occ]"])
+        )

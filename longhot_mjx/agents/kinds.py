@@ -283,6 +283,18 @@ for _name, _channels, _omap, _what in (
             description=_what,
         )
     )
+register_kind(
+    AgentKind(
+        "projneuralmap_multion",
+        MULTION,
+        NUM_MULTION_ACTIONS,
+        ("target",),
+        env_overrides=(("oracle_map", "none"),),
+        description="ProjNeuralMap on m-ON: NoMap on m-ON plus the map of projected image features",
+        network="projneural",
+        reads_odometry=True,
+    )
+)
 
 __all__ = [
     "AGENT_KINDS",

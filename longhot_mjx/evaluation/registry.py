@@ -333,6 +333,7 @@ for _kind, _what in (
     ("nomap_multion", "m-ON NoMap: recurrent PPO on RGB-D and the current target's one-hot"),
     ("oraclemap_occ_multion", "m-ON OracleMap (Occ): NoMap plus the ground-truth occupancy map"),
     ("oraclemap_occ_obj_multion", "m-ON OracleMap (Occ+Obj): plus the targets on the map"),
+    ("projneuralmap_multion", "m-ON ProjNeuralMap: NoMap plus MultiON's map of projected image features"),
 ):
     register_method(
         Method(
