@@ -262,3 +262,44 @@ def test_checkpoint_round_trip_and_refusals(tmp_path, capsys):
         load_gcn(path)
     with pytest.raises(CheckpointError, match="needs an HTP-GCN checkpoint"):
         make_setup(gcn, EnvConfig(num_objects=3))
+
+
+@pytest.mark.slow
+def test_collection_in_agent_processes_gives_the_same_transitions(tmp_path):
+    """Q-learning's collection (`evaluation.gcn_train.collect`, epsilon-greedy, each slot seeded by itself)
+    records the same transitions and episodes with its agents in this process or in two worker processes,
+    whose logs come back through `evaluate_htp_pool`'s harvest."""
+    from envkit import tiny_episode
+    from longhot_mjx.agents.htp.autoencoder import AutoencoderConfig, LoadedAutoencoder, init_autoencoder
+    from longhot_mjx.env.config import EnvConfig
+    from longhot_mjx.env.pool import build_pool
+    from longhot_mjx.evaluation.gcn_train import collect
+    from longhot_mjx.training.gcn import GCNTrainConfig
+
+    fa_config = AutoencoderConfig(widths=(4, 4, 4, 4), blocks=(1, 1, 1, 1), latent=32)
+    fa_params = init_autoencoder(fa_config, jax.random.PRNGKey(0))
+    fa = LoadedAutoencoder(tmp_path / "fa", fa_config, 0, fa_params, "float32")
+    net = GCNConfig(max_nodes=8, latent=32, closeness=10, hidden=8, layers=1)
+    params = init_gcn(net, jax.random.PRNGKey(1))
+    pool = build_pool([tiny_episode(episode_id=f"tiny-{i}", start_yaw=0.7 * i) for i in range(3)])
+    env = EnvConfig(num_objects=3, collision="analytic", max_steps=120)
+    runs = []
+    for processes in (0, 2):
+        cfg = GCNTrainConfig(network=net, batch_size=3, epsilon_start=0.5, processes=processes, groups=1)
+        runs.append(collect(cfg, pool, env, fa, params, round_index=1))
+    (logs_a, rec_a), (logs_b, rec_b) = runs
+    assert rec_a == rec_b and len(logs_a) == len(logs_b) == 3
+    assert sum(log.decisions for log in logs_a) > 3  # several decisions per episode, some random
+    for la, lb in zip(logs_a, logs_b, strict=True):
+        assert (la.steps, la.decisions, la.found, la.episodes) == (
+            lb.steps,
+            lb.decisions,
+            lb.found,
+            lb.episodes,
+        )
+        assert [(t.action, t.reward, t.discount) for t in la.transitions] == [
+            (t.action, t.reward, t.discount) for t in lb.transitions
+        ]
+        for ta, tb in zip(la.transitions, lb.transitions, strict=True):
+            for field in ("features", "adjacency", "node_mask", "action_mask"):
+                np.testing.assert_array_equal(getattr(ta.state, field), getattr(tb.state, field))

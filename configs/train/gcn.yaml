@@ -43,3 +43,7 @@ autoencoder: checkpoints/autoencoder_cpu
 param_dtype: float16
 seed: 0
 workers: 8
+# Collection's agents in 14 worker processes beside 4 device groups (a 16-core GPU host; the transitions do
+# not depend on either, tested); 0 keeps them in the training process.
+processes: 14
+groups: 4

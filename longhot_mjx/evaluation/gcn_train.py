@@ -17,6 +17,7 @@ Same config and seed, same result (the epsilon draws are seeded per round and sl
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from collections.abc import Sequence
@@ -26,7 +27,6 @@ from typing import Any
 import jax
 import numpy as np
 
-from longhot_mjx.agents.htp.agent import ColourObjectNav, HTPAgent
 from longhot_mjx.agents.htp.autoencoder import load_autoencoder
 from longhot_mjx.agents.htp.gcn import init_gcn
 from longhot_mjx.agents.htp.gcn_checkpoint import save_gcn
@@ -34,8 +34,7 @@ from longhot_mjx.agents.htp.gcn_scores import GraphExplorationScores
 from longhot_mjx.config import to_dict
 from longhot_mjx.errors import ConfigError, LongHotError
 from longhot_mjx.evaluation.htp import evaluate_htp_pool
-from longhot_mjx.evaluation.htp_hosts import LocalAgents
-from longhot_mjx.evaluation.htp_setup import HTPSetup, htp_config_for
+from longhot_mjx.evaluation.htp_setup import HTPSetup
 from longhot_mjx.evaluation.htp_step import StepSpec
 from longhot_mjx.evaluation.registry import htp_method
 from longhot_mjx.files import write_json
@@ -52,27 +51,41 @@ from longhot_mjx.training.gcn import (
 COLLECT_METHOD = "htp-gcn-oracle-closeness-colour-nav"
 
 
+@dataclasses.dataclass(frozen=True)
+class CollectionScores:
+    """Makes slot ``s``'s epsilon-greedy `GraphExplorationScores` of one round, seeded by
+    ``(seed, round, s)`` and recording into its own `EpisodeLog` (picklable: with `processes` the agents'
+    worker processes make them, and the logs come back through `evaluate_htp_pool`'s `harvest`)."""
+
+    config: GCNTrainConfig
+    params: Any
+    epsilon: float
+    round_index: int
+
+    def for_slot(self, slot: int) -> GraphExplorationScores:
+        return GraphExplorationScores(
+            self.config.network,
+            self.params,
+            self.epsilon,
+            seed=(self.config.seed, self.round_index, slot),
+            log=EpisodeLog(self.config),
+        )
+
+
 def collect(
     config: GCNTrainConfig, pool: Any, env_config: Any, fa: Any, params: Any, round_index: int
 ) -> tuple[list[EpisodeLog], list[dict[str, Any]]]:
-    """Play every episode of `pool` with the GCN `params` at the round's epsilon; (logs, records)."""
-    htp_config = htp_config_for(env_config)
+    """Play every episode of `pool` with the GCN `params` at the round's epsilon; (logs, records).
+
+    The agents live in this process, or in ``config.processes`` worker processes; slot ``s``'s decisions
+    and log depend on neither (its draws are seeded by the slot)."""
     b = min(config.batch_size, pool.size)
-    eps = config.epsilon(round_index)
-    logs = [EpisodeLog(config) for _ in range(b)]
-    host_params = jax.tree.map(np.asarray, params)
-    agents = {
-        s: HTPAgent(
-            htp_config,
-            ColourObjectNav(htp_config.min_detection_pixels),
-            GraphExplorationScores(
-                config.network, host_params, eps, seed=(config.seed, round_index, s), log=logs[s]
-            ),
-        )
-        for s in range(b)
-    }
+    scores = CollectionScores(
+        config, jax.tree.map(np.asarray, params), config.epsilon(round_index), round_index
+    )
     spec = StepSpec(env=env_config, detections=True, autoencoder=fa.config)
-    setup = HTPSetup(htp_method(COLLECT_METHOD), spec, {"autoencoder": fa.params}, {})
+    setup = HTPSetup(htp_method(COLLECT_METHOD), spec, {"autoencoder": fa.params}, {}, scores=scores)
+    harvest: dict[int, Any] = {}
     records = evaluate_htp_pool(
         COLLECT_METHOD,
         pool,
@@ -80,9 +93,11 @@ def collect(
         setup=setup,
         batch_size=b,
         seed=config.seed + round_index,
-        groups=1,
-        local_agents=LocalAgents.of(agents),
+        groups=config.groups,
+        processes=config.processes,
+        harvest=harvest,
     )
+    logs = [harvest[s] for s in range(b)]
     for log in logs:
         log.finish()
     return logs, records

@@ -97,6 +97,7 @@ def evaluate_htp_pool(
     processes: int = 0,
     index_offset: int = 0,
     local_agents: LocalAgents | None = None,
+    harvest: dict[int, Any] | None = None,
 ) -> list[dict[str, Any]]:
     """Per-episode records (as `evaluation.evaluate.evaluate_pool`'s) of HTP method `method` on `pool`.
 
@@ -113,6 +114,9 @@ def evaluate_htp_pool(
       local_agents: the agents of the slots, made by the caller (e.g. HTP-GCN's Q-learning collection,
         whose agents record their decisions); at least ``min(batch_size, pool.size)`` slots, in this
         process (not with `processes`).
+      harvest: filled at the end with slot -> the ``log`` of its agent's exploration-score source (None
+        where it keeps none), from this process or the agent processes: how Q-learning's collection gets
+        its decisions back from agents that live in worker processes.
     """
     if pool.num_objects != config.num_objects:
         raise ConfigError(
@@ -133,22 +137,18 @@ def evaluate_htp_pool(
         if not set(range(b)) <= set(local_agents.agents):
             raise ConfigError(f"local_agents must hold the slots 0..{b - 1}")
     if processes == 0:
-        return _run(
-            pool,
-            setup.spec,
-            setup.params,
-            local_agents or LocalAgents(range(b), htp_config, colour_nav, scores),
-            None,
-            b,
-            groups,
-            seed,
-            stats,
-            index_offset,
-        )
+        local = local_agents or LocalAgents(range(b), htp_config, colour_nav, scores)
+        records = _run(pool, setup.spec, setup.params, local, None, b, groups, seed, stats, index_offset)
+        if harvest is not None:
+            harvest.update(local.harvest())
+        return records
     p = min(processes, b)
     workers = AgentWorkers([range(w, b, p) for w in range(p)], htp_config, colour_nav, scores)
     try:
-        return _run(pool, setup.spec, setup.params, None, workers, b, groups, seed, stats, index_offset)
+        records = _run(pool, setup.spec, setup.params, None, workers, b, groups, seed, stats, index_offset)
+        if harvest is not None:
+            harvest.update(workers.harvest())
+        return records
     finally:
         workers.close()
 

@@ -60,19 +60,28 @@ Decisions = list[tuple[int, int, bool]]  # (action, nav_target, nav_reset) per s
 
 
 #: A picklable factory of one agent's exploration-score source (`evaluation.htp_setup.HTPSetup.scores`);
-#: True stands for HTP-CNN's `FrameExplorationScores`, None / False for NearestFrontier.
+#: True stands for HTP-CNN's `FrameExplorationScores`, None / False for NearestFrontier. A factory with a
+#: ``for_slot(slot)`` method makes each slot's own source with it (e.g. seeded by the slot, as HTP-GCN's
+#: Q-learning collection does), so a slot's source is the same in whichever process it lives.
 Scores = Callable[[], ExplorationScores] | bool | None
 
 
-def make_agent(htp_config: HTPConfig, colour_nav: bool, scores: Scores = None) -> HTPAgent:
-    """One world's `HTPAgent`: colour object-nav, or delegation to the batch step's object-nav policy;
+def make_agent(htp_config: HTPConfig, colour_nav: bool, scores: Scores = None, slot: int = 0) -> HTPAgent:
+    """Slot `slot`'s `HTPAgent`: colour object-nav, or delegation to the batch step's object-nav policy;
     with `scores`, weighted frontier exploration by the source it makes (HTP-CNN, HTP-GCN)."""
     nav = ColourObjectNav(htp_config.min_detection_pixels) if colour_nav else None
     if scores is True:
         source: ExplorationScores | None = FrameExplorationScores()
+    elif hasattr(scores, "for_slot"):
+        source = scores.for_slot(int(slot))  # type: ignore[union-attr]
     else:
         source = scores() if callable(scores) else None
     return HTPAgent(htp_config, nav, source)
+
+
+def _harvest(agents: dict[int, HTPAgent]) -> dict[int, object]:
+    """Slot -> the ``log`` of its agent's exploration-score source (None where it keeps none)."""
+    return {s: getattr(a.exploration, "log", None) for s, a in agents.items()}
 
 
 def _step_agents(agents: dict[int, HTPAgent], slots: Sequence[int], obs: dict[str, np.ndarray]) -> Decisions:
@@ -88,7 +97,7 @@ class LocalAgents:
     `run_one` steps the oldest queued job and returns its slots and decisions."""
 
     def __init__(self, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool, scores: Scores = None):
-        self.agents = {int(s): make_agent(htp_config, colour_nav, scores) for s in slots}
+        self.agents = {int(s): make_agent(htp_config, colour_nav, scores, int(s)) for s in slots}
         self._jobs: deque[tuple[np.ndarray, dict[str, np.ndarray]]] = deque()
 
     @classmethod
@@ -114,6 +123,10 @@ class LocalAgents:
         slots, obs = self._jobs.popleft()
         return slots, _step_agents(self.agents, slots, obs)
 
+    def harvest(self) -> dict[int, object]:
+        """Slot -> its exploration-score source's ``log`` (None where it keeps none)."""
+        return _harvest(self.agents)
+
 
 def _agent_process(
     inbox, outbox, worker: int, slots: Sequence[int], htp_config: HTPConfig, colour_nav: bool, scores: Scores
@@ -131,6 +144,9 @@ def _agent_process(
         msg = inbox.get()
         if msg is None:
             return
+        if msg == "harvest":  # the run is over: send the score sources' logs back
+            outbox.put(("harvest", worker, agents.harvest(), 0.0))
+            continue
         resets, step_slots, obs = msg
         t0 = time.perf_counter()
         try:
@@ -178,6 +194,10 @@ class ProcessAgents:
         self._inbox.put((self._resets, slots, obs))
         self._resets = []
         self.outstanding += 1
+
+    def ask_harvest(self) -> None:
+        """Ask the worker for its slots' score-source logs (answered on the shared queue)."""
+        self._inbox.put("harvest")
 
     def close(self) -> None:
         try:
@@ -265,6 +285,21 @@ class AgentWorkers:
         self.procs[w].outstanding -= 1
         slots, decisions = value
         return slots, decisions, busy
+
+    def harvest(self) -> dict[int, object]:
+        """Slot -> its exploration-score source's ``log``, from every worker (after the run: no job may be
+        outstanding)."""
+        if self.outstanding:
+            raise RuntimeError(f"{self.outstanding} HTP jobs are still outstanding")
+        for p in self.procs:
+            p.ask_harvest()
+        out: dict[int, object] = {}
+        for _ in self.procs:
+            status, _, value, _ = self._get(timeout=None)
+            if status != "harvest":
+                raise RuntimeError(f"an HTP agent process failed:\n{value}")
+            out.update(value)
+        return out
 
     def close(self) -> None:
         for p in self.procs:

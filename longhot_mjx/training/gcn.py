@@ -79,6 +79,10 @@ class GCNTrainConfig:
     param_dtype: str = "float16"
     seed: int = 0
     workers: int = 1
+    #: Collection's agent processes (0: the agents in the training process) and device groups
+    #: (`evaluation.htp.evaluate_htp_pool`'s `processes` and `groups`); the transitions do not depend on them.
+    processes: int = 0
+    groups: int = 1
 
     def __post_init__(self) -> None:
         for name in (
@@ -90,11 +94,13 @@ class GCNTrainConfig:
             "replay_capacity",
             "target_every",
             "workers",
+            "groups",
         ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.updates_per_round < 0:
-            raise ValueError(f"updates_per_round must be >= 0, got {self.updates_per_round}")
+        for name in ("updates_per_round", "processes"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not 0 < self.gamma <= 1:
             raise ValueError(f"gamma must be in (0, 1], got {self.gamma}")
         for name in ("epsilon_start", "epsilon_end"):
