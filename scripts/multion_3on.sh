@@ -5,7 +5,7 @@
 #   scripts/multion_3on.sh RUNS OUT
 #
 # RUNS holds the flat agents' run folders, trained with
-#   scripts/train_all.sh RUNS 3600 "nomap_multion oraclemap_occ_multion oraclemap_occ_obj_multion"
+#   scripts/train_all.sh RUNS 3600 "nomap_multion oraclemap_occ_multion oraclemap_occ_obj_multion projneuralmap_multion"
 # (one GPU; the newest checkpoint of each run is evaluated). HTP uses the shipped checkpoints/closeness_cpu
 # (F_O) and checkpoints/objectnav (object-nav policy). Results go to OUT/<method>/metrics.json and the table
 # to OUT/table.md; a metrics.json already there is replaced. Set FLAT_EPISODES / HTP_EPISODES to change the
@@ -34,7 +34,7 @@ htp() {  # htp METHOD NAME: HTP_PARTS parts of HTP_EPISODES episodes in parallel
   python3 -m longhot_mjx.cli merge "${dirs[@]}" --out "$OUT/$name"
 }
 run --method scripted-multion "${E[@]}" --episodes "$FLAT" --out "$OUT/scripted"
-for k in nomap oraclemap_occ oraclemap_occ_obj; do
+for k in nomap oraclemap_occ oraclemap_occ_obj projneuralmap; do
   run --method "${k//_/-}-multion" --checkpoint "$RUNS/${k}_multion" "${E[@]}" --episodes "$FLAT" --out "$OUT/$k"
 done
 mkdir -p "$OUT/parts"
