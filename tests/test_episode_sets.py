@@ -161,3 +161,27 @@ def test_run_over_two_sets_and_resume_on_the_second(tmp_path, capsys):
     assert "episode set 2 of 2: episodes 2..3" in log and "episode set 1 of 2" not in log
     rows = _rows(out / "progress.csv")
     assert [int(float(r["update"])) for r in rows] == [1, 2, 3, 4, 5, 6]
+
+
+def test_close_waits_for_the_set_being_built():
+    # A run that stops while the next set is still being built must not leave its thread running: one still
+    # sampling with worker processes at interpreter exit aborts the process (a failing exit status after
+    # the checkpoint was saved). close() joins it.
+    import threading
+    import time
+
+    started, finished = threading.Event(), []
+
+    class Slow(EpisodeSets):
+        def _build(self, index):
+            started.set()
+            time.sleep(0.5)
+            finished.append(index)
+            return None
+
+    sets = Slow(_config())
+    sets.prefetch(1)
+    started.wait(5)
+    build = sets._pending[1]
+    sets.close()
+    assert finished == [1] and not build.is_alive() and not sets._pending

@@ -90,8 +90,10 @@ def uniform_pool(pool: Any, shape: tuple[int, int]) -> Any:
 
 
 class _Build(threading.Thread):
-    """One set's pool built in a daemon thread (a run that stops mid-set does not wait for the next set at
-    exit); `result()` joins it and returns the pool or raises what the build raised."""
+    """One set's pool built in a background thread; `result()` joins it and returns the pool or raises what
+    the build raised. (A daemon thread, but `EpisodeSets.close` joins it: one still sampling or pooling
+    with its worker processes when the interpreter exits aborts the process, after a run's checkpoint and
+    summary but with a failing exit status.)"""
 
     def __init__(self, fn, *args) -> None:
         super().__init__(daemon=True, name="episode-set")
@@ -166,7 +168,10 @@ class EpisodeSets:
         return agent_kind(self.config.agent).make_env(pool, load_task_config(self.config)), waited
 
     def close(self) -> None:
-        """Forget pending builds: their daemon threads finish or die with the process."""
+        """Wait for the pending builds (a run that stops mid-set waits for the next set's build, seconds to
+        a minute, so that the process exits cleanly) and forget them; their errors are dropped."""
+        for build in self._pending.values():
+            build.join()
         self._pending.clear()
 
 
