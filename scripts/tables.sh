@@ -35,6 +35,7 @@ table results/standard_long_hot.md "Standard Long-HOT (default test episodes, K 
   "OracleMap (Occ+Obj) (PPO recipe, 28.3M steps, float16) (paper 92)=$R/oraclemap_occ_obj_28m/metrics.json" \
   "OracleMap-Waypoints (PPO recipe, 1.6M decisions: too short) (paper 85)=$R/oraclemap_waypoints_0_100/metrics.json" \
   "OracleMap-Waypoints (PPO recipe, 4.5M decisions, float16; not shipped) (paper 85)=$R/oraclemap_waypoints_4m/metrics.json" \
+  "OracleMap-Waypoints (PPO recipe, 512 worlds x 64 decisions, 3.1M decisions, float16; not shipped) (paper 85)=$R/oraclemap_waypoints_3m_512w/metrics.json" \
   "ProjNeuralMap (PPO recipe, 7.3M steps: too short) (paper 43)=$R/projneuralmap_0_100/metrics.json" \
   "ProjNeuralMap (PPO recipe, 18.9M steps, float16) (paper 43)=$R/projneuralmap/metrics.json"
 L=results/large
