@@ -12,12 +12,15 @@ once it stands within `ACT_DISTANCE` of the object, close enough that nothing el
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 
 from longhot_mjx.env.collision import analytic_collides
 from longhot_mjx.env.config import DROP, FORWARD, PICKUP, TURN_LEFT, TURN_RIGHT, EnvConfig
 from longhot_mjx.env.fields import pooled_field_interp
+from longhot_mjx.env.observations import map_points
 from longhot_mjx.env.pool import EpisodePool
 from longhot_mjx.env.rules import HELD, IN_SCENE, WorldState
 
@@ -26,13 +29,12 @@ ACT_DISTANCE = 0.45
 DROP_DISTANCE = 1.0
 
 
-def scripted_action(
-    pool: EpisodePool, world: WorldState, config: EnvConfig, key: jax.Array | None = None
-) -> jnp.ndarray:
-    """int32 (): the scripted agent's next action in `world` (`key` drives the escape from local minima)."""
+def _subgoal(pool: EpisodePool, world: WorldState):
+    """(value, act_here, act): the sub-goal's geodesic field at points (2,) -> (), whether to act where the
+    agent stands, and the action to take there (PICKUP, DROP, or FORWARD when at the goal holding
+    nothing)."""
     ep = world.episode
-    xy, yaw = world.pose[:2], world.pose[2]
-    k = world.target_status.shape[0]
+    xy = world.pose[:2]
     order = pool.reference_order[ep]
     in_scene = world.target_status[order] == IN_SCENE
     any_left = jnp.any(in_scene)
@@ -57,6 +59,16 @@ def scripted_action(
     carrying = jnp.any(world.target_status == HELD)
     act_here = jnp.where(phase == 2, dist <= DROP_DISTANCE, dist <= ACT_DISTANCE)
     act = jnp.where(phase == 2, jnp.where(carrying, DROP, FORWARD), PICKUP)
+    return value, act_here, act
+
+
+def scripted_action(
+    pool: EpisodePool, world: WorldState, config: EnvConfig, key: jax.Array | None = None
+) -> jnp.ndarray:
+    """int32 (): the scripted agent's next action in `world` (`key` drives the escape from local minima)."""
+    ep = world.episode
+    xy, yaw = world.pose[:2], world.pose[2]
+    value, act_here, act = _subgoal(pool, world)
 
     # Greedy heading on the field among the 12 turn-reachable headings.
     n = int(round(360.0 / config.turn_degrees))
@@ -75,5 +87,22 @@ def scripted_action(
     stuck = jnp.min(values) >= value(xy) - 1e-3
     if key is not None:
         move = jnp.where(stuck, jax.random.randint(key, (), FORWARD, TURN_RIGHT + 1), move)
-    del k
     return jnp.where(act_here, act, move).astype(jnp.int32)
+
+
+def scripted_decision(pool: EpisodePool, world: WorldState, num_bins: int, bin_range: float) -> jnp.ndarray:
+    """int32 (): a privileged OracleMap-Waypoints decision (bin x {Pickup, Drop}, `env.waypoint_plan`).
+
+    Where `scripted_action` would act where the agent stands, the bin nearest the agent (within the arrival
+    distance of a 0.5 m bin grid, so the action is taken at once) with that action; otherwise the bin lowest
+    on the sub-goal's geodesic field, with PICKUP (taken on arrival: it picks the object up where the bin
+    lies within reach of it, and costs r_fpd elsewhere; never a DROP away from the goal). It shows what the
+    decision interface allows: a policy that only picks bins can transport everything.
+    """
+    n = math.isqrt(num_bins)
+    points = map_points(world.pose, n, bin_range).reshape(num_bins, 2)
+    value, act_here, act = _subgoal(pool, world)
+    nearest = jnp.argmin(jnp.linalg.norm(points - world.pose[:2], axis=-1))
+    lowest = jnp.argmin(jax.vmap(value)(points))
+    here = jnp.where(act == DROP, nearest + num_bins, nearest)
+    return jnp.where(act_here & (act != FORWARD), here, lowest).astype(jnp.int32)

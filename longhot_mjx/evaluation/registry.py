@@ -251,6 +251,21 @@ def _waypoints() -> Any:
     return waypoints_policy
 
 
+def _scripted_waypoints() -> Any:
+    from longhot_mjx.evaluation.waypoints_policy import scripted_waypoints_policy
+
+    return scripted_waypoints_policy
+
+
+register_method(
+    Method(
+        "scripted-waypoints",
+        "flat",
+        "the privileged scripted agent through OracleMap-Waypoints' decisions (bins x {Pickup, Drop}), "
+        "planner and follower: what the decision interface allows",
+        build=lambda: _scripted_waypoints(),
+    )
+)
 # OracleMap-Waypoints has no shipped checkpoint yet: it needs --checkpoint.
 register_method(
     Method(

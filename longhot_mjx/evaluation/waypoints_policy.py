@@ -16,6 +16,7 @@ motion those of the evaluated env.
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 from typing import Any
 
 import jax
@@ -30,6 +31,8 @@ from longhot_mjx.errors import CheckpointError
 from longhot_mjx.evaluation.methods import Policy, checkpoint_env_settings
 
 KIND = "oraclemap_waypoints"
+#: The trained agent's config, whose decision settings the scripted decision policy uses.
+WAYPOINTS_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "train" / "oraclemap_waypoints.yaml"
 
 
 def idle_controller(batch: int, cells: int) -> Controller:
@@ -113,9 +116,35 @@ def waypoints_policy(pool: EpisodePool, config: EnvConfig, checkpoint: str | Non
     )
 
 
+def scripted_waypoints_policy(pool: EpisodePool, config: EnvConfig, checkpoint: str | None = None) -> Policy:
+    """The privileged scripted decision policy (`agents.scripted.scripted_decision`) through the same
+    decisions, planner and follower as the trained agent, with the decision settings of
+    ``configs/train/oraclemap_waypoints.yaml``: what the decision interface allows."""
+    from longhot_mjx.agents.scripted import scripted_decision
+    from longhot_mjx.training.ppo import load_task_config, load_train_config
+
+    if checkpoint is not None:
+        raise CheckpointError("method 'scripted-waypoints' takes no checkpoint")
+    settings = load_task_config(load_train_config(WAYPOINTS_CONFIG))
+
+    def init(batch: int) -> dict[str, Any]:
+        return {"ctrl": idle_controller(batch, settings.field_cells)}
+
+    def act(
+        pool: EpisodePool, state: State, carry: dict[str, Any], key: jax.Array
+    ) -> tuple[jnp.ndarray, dict[str, Any]]:
+        decisions = jax.vmap(lambda w: scripted_decision(pool, w, NUM_BINS, settings.bin_range))(
+            state.pipeline_state
+        )
+        actions, ctrl, _ = waypoints_step(pool, config, settings, state, carry["ctrl"], decisions)
+        return actions, {"ctrl": ctrl}
+
+    return Policy(name="scripted-waypoints", init=init, act=act)
+
+
 def _rows(mask: jnp.ndarray, like: jnp.ndarray) -> jnp.ndarray:
     """bool (B,) `mask` shaped to broadcast over `like` (B, ...)."""
     return jnp.reshape(mask, mask.shape + (1,) * (like.ndim - 1))
 
 
-__all__ = ["idle_controller", "waypoints_policy", "waypoints_step"]
+__all__ = ["idle_controller", "scripted_waypoints_policy", "waypoints_policy", "waypoints_step"]
