@@ -332,3 +332,32 @@ def test_tiny_run_learns_and_not_without_a_learning_rate(lr, tmp_path):
     )
     print(f"evaluated: picked {float(out['picked'].mean()):.2f} of 32")
     assert float(out["picked"].mean()) >= 0.6 and bool(jnp.all(out["steps"] == 24))
+
+
+def test_scripted_decisions_transport_everything_through_the_decision_env(env, step):
+    # The privileged scripted decision policy (agents.scripted.scripted_decision): bins only, no primitive
+    # action of its own, and the tiny episode ends in success through the decision env's planner and
+    # follower; the same policy through the evaluation's per-step controller succeeds too.
+    from longhot_mjx.agents.scripted import scripted_decision
+
+    step_fn, reset = step
+    decide = jax.jit(lambda w: scripted_decision(env.pool, w, NUM_BINS, CFG.bin_range))
+    s = reset(0)
+    decisions = []
+    for _ in range(120):
+        d = int(decide(s.pipeline_state))
+        decisions.append(d)
+        s = step_fn(s, jnp.int32(d))
+        if bool(s.done):
+            break
+    assert bool(s.done) and float(s.metrics["success"]) == 1.0, decisions
+    assert any(d >= NUM_BINS for d in decisions)  # the DROP at the goal is a bin's
+    pool = build_pool([tiny_episode()])
+    policy = get_method("scripted-waypoints").build()(pool, EnvConfig(num_objects=3, collision="analytic"))
+    with pytest.raises(LongHotError, match="takes no checkpoint"):
+        get_method("scripted-waypoints").build()(pool, EnvConfig(num_objects=3), "somewhere")
+    tenv = VmapWrapper(TransportEnv(pool, EnvConfig(num_objects=3, collision="analytic", render=False)))
+    out = jax.jit(lambda e, k: rollout_batch(tenv, policy, e, k))(
+        jnp.zeros(1, jnp.int32), jax.random.PRNGKey(0)
+    )
+    assert float(out["success"][0]) == 1.0, out
