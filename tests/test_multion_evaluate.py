@@ -84,6 +84,8 @@ def test_other_tasks_flags_and_files_are_refused(tmp_path, capsys):
         (["--method", "scripted-multion", "--level", "hard"], "does not take --level"),
         (["--method", f"{HTP}-oracle-closeness-colour-nav-multion", "--closeness", "x"], "take --closeness"),
         (["--method", f"{HTP}-multion", "--processes", "2"], "does not take --processes"),
+        (["--method", f"{HTP}-multion", "--exploration", "x"], "does not take --exploration"),
+        (["--method", "scripted-multion", "--set", "htp.score_distance_weight=0.3"], "no HTP config"),
     ]
     for extra, expect in cases:
         assert cli.main([*base, *extra]) == 2

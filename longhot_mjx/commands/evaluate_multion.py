@@ -53,16 +53,19 @@ def refuse_multion_file(args: argparse.Namespace) -> None:
 
 def run_multion(args: argparse.Namespace, out: Path) -> int:
     """Evaluate MultiON method `args.method`; write `out` (metrics.json) and print the table."""
+    from longhot_mjx.commands.evaluate import split_htp_settings
     from longhot_mjx.commands.settings import with_settings
     from longhot_mjx.env.multion import load_multion_config
     from longhot_mjx.evaluation.multion import evaluate_multion_episodes, format_multion_table
-    from longhot_mjx.evaluation.registry import get_method, resolve_checkpoints
+    from longhot_mjx.evaluation.registry import get_method, resolve_checkpoints, resolve_exploration
     from longhot_mjx.files import write_json_or_keep
     from longhot_mjx.training.run import latest_checkpoint
 
     method = get_method(args.method)
     htp = method.family == "htp"
     refused = [f for f in REFUSED if not (htp and f == "--closeness" and method.needs_closeness)]
+    if not (htp and method.needs_exploration):
+        refused.append("--exploration")
     given = [flag for flag in refused if _given(args, flag)]
     if given:
         raise ConfigError(f"method {method.name!r} (MultiON) does not take {', '.join(given)}")
@@ -70,8 +73,14 @@ def run_multion(args: argparse.Namespace, out: Path) -> int:
         raise ConfigError(f"--checkpoint is for the learned methods; {method.name!r} takes none")
     checkpoint, closeness = resolve_checkpoints(method, args.checkpoint, args.closeness if htp else None)
     checkpoint = None if checkpoint is None else str(latest_checkpoint(checkpoint))
+    env_sets, htp_sets = split_htp_settings(args.set)
+    if htp_sets and not htp:
+        raise ConfigError(
+            f"--set htp.{htp_sets[0]}: method {method.name!r} is not an HTP variant and has no HTP config"
+        )
+    exploration = resolve_exploration(method, args.exploration) if htp else None
     episodes, source = multion_episodes(args)
-    config = load_multion_config(args.env_config, [f"num_objects={episodes[0].num_objects}", *args.set])
+    config = load_multion_config(args.env_config, [f"num_objects={episodes[0].num_objects}", *env_sets])
     common = dict(
         checkpoint=checkpoint,
         batch_size=args.batch,
@@ -84,8 +93,16 @@ def run_multion(args: argparse.Namespace, out: Path) -> int:
     if htp:
         from longhot_mjx.evaluation.htp_multion import evaluate_htp_multion_episodes
 
-        doc = evaluate_htp_multion_episodes(method.name, episodes, config, closeness=closeness, **common)
-        args.closeness = closeness
+        doc = evaluate_htp_multion_episodes(
+            method.name,
+            episodes,
+            config,
+            closeness=closeness,
+            exploration=exploration,
+            htp_sets=htp_sets,
+            **common,
+        )
+        args.closeness, args.exploration = closeness, exploration
     else:
         doc = evaluate_multion_episodes(method.name, episodes, config, **common)
     doc = with_settings(doc, args, episodes, checkpoint, flat=not htp)

@@ -27,7 +27,7 @@ import numpy as np
 
 from longhot_mjx import provenance
 from longhot_mjx.agents.htp.agent import ColourObjectNav, HTPConfig, HTPObservation
-from longhot_mjx.agents.htp.multion import MULTION_THRESHOLD, MultiONHTPAgent, multion_htp_config
+from longhot_mjx.agents.htp.multion import MULTION_THRESHOLD, MultiONHTPAgent
 from longhot_mjx.env.multion import RECORD_NAMES, MultiONConfig
 from longhot_mjx.env.multion_pool import MultiONPool, build_multion_pool
 from longhot_mjx.errors import ConfigError
@@ -50,6 +50,7 @@ class MultiONHTPSetup:
     params: dict[str, Any]
     htp_config: HTPConfig
     provenance: dict[str, Any]
+    scores: Any = None
 
 
 def make_multion_setup(
@@ -58,6 +59,8 @@ def make_multion_setup(
     checkpoint: str | None = None,
     closeness: str | None = None,
     threshold: float = MULTION_THRESHOLD,
+    exploration: str | None = None,
+    htp_sets: Sequence[str] = (),
 ) -> MultiONHTPSetup:
     """Load the checkpoints of HTP method `name` (``htp-...-multion``) for the m-ON task `config`.
 
@@ -66,7 +69,9 @@ def make_multion_setup(
     """
     if not name.endswith(SUFFIX):
         raise ConfigError(f"{name!r} is not an HTP method of m-ON (they end in {SUFFIX!r})")
-    base = make_setup(name[: -len(SUFFIX)], config.rules_config(), checkpoint, closeness)
+    base = make_setup(
+        name[: -len(SUFFIX)], config.rules_config(), checkpoint, closeness, exploration=exploration
+    )
     spec = MultiONStepSpec(
         env=config,
         closeness=base.spec.closeness,
@@ -74,18 +79,24 @@ def make_multion_setup(
         label_range=base.spec.label_range,
         nav=base.spec.nav,
         greedy_nav=base.spec.greedy_nav,
+        exploration=base.spec.exploration,
+        autoencoder=base.spec.autoencoder,
     )
-    htp = multion_htp_config(htp_config_for(config.rules_config()), threshold)
-    prov = {**base.provenance, "closeness_threshold": threshold}
-    return MultiONHTPSetup(name, base.method.colour_nav, spec, base.params, htp, prov)
+    # F_O^th of m-ON unless ``--set htp.closeness_threshold=...`` says otherwise.
+    htp = htp_config_for(config.rules_config(), [f"closeness_threshold={threshold}", *htp_sets])
+    prov = {**base.provenance, "closeness_threshold": htp.closeness_threshold}
+    return MultiONHTPSetup(name, base.method.colour_nav, spec, base.params, htp, prov, base.scores)
 
 
 def _agent(setup: MultiONHTPSetup) -> MultiONHTPAgent:
     cfg = setup.htp_config
-    return MultiONHTPAgent(cfg, ColourObjectNav(cfg.min_detection_pixels) if setup.colour_nav else None)
+    nav = ColourObjectNav(cfg.min_detection_pixels) if setup.colour_nav else None
+    # HTP-CNN's `FrameExplorationScores` or HTP-GCN's `GCNScoresFactory` (`evaluation.htp_setup`).
+    return MultiONHTPAgent(cfg, nav, setup.scores() if setup.scores is not None else None)
 
 
 def _observation(out: dict[str, np.ndarray], j: int) -> HTPObservation:
+    fe, z = out.get("exploration"), out.get("latent")
     return HTPObservation(
         depth=out["depth"][j],
         odometry=out["odometry"][j],
@@ -94,6 +105,8 @@ def _observation(out: dict[str, np.ndarray], j: int) -> HTPObservation:
         closeness=out["closeness"][j],
         collided=bool(out["collided"][j]),
         detections=out["detections"][j],
+        exploration=None if fe is None else fe[j],
+        latent=None if z is None else z[j],
     )
 
 
@@ -157,6 +170,8 @@ def evaluate_htp_multion_episodes(
     *,
     checkpoint: str | None = None,
     closeness: str | None = None,
+    exploration: str | None = None,
+    htp_sets: Sequence[str] = (),
     batch_size: int = 16,
     seed: int = 0,
     workers: int = 1,
@@ -168,7 +183,9 @@ def evaluate_htp_multion_episodes(
     if not episodes:
         raise ConfigError("no episodes to evaluate")
     config = dataclasses.replace(config, num_objects=int(episodes[0].num_objects))
-    setup = make_multion_setup(name, config, checkpoint, closeness)
+    setup = make_multion_setup(
+        name, config, checkpoint, closeness, exploration=exploration, htp_sets=htp_sets
+    )
     t0 = time.perf_counter()
     n = len(episodes)
     first, last = check_range(n, episode_range)

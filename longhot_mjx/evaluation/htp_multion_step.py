@@ -12,6 +12,8 @@ next RGB-D once, and returns what the agents read:
   collided    bool    (B,)          the last FORWARD was blocked
   closeness   float32 (B, 10)       the frame's closeness per object (F_O, or the oracle's labels)
   detections  float32 (B, 10, 3)    colour detections (`htp_step.colour_detections`)
+  exploration float32 (B, 3)        (with an F_E network) HTP-CNN's exploration scores of the frame
+  latent      float32 (B, 32)       (with the F_A encoder) HTP-GCN's latent of the frame
   executed    int32   (B,)          the action each world took (-1: reset or not stepped)
   done, step  bool / int32 (B,)     the episode has ended; steps taken
   metrics     {name: float32 (B,)}  the m-ON records so far (`env.multion.RECORD_NAMES`)
@@ -31,7 +33,9 @@ import jax.numpy as jnp
 from brax.envs.base import State
 
 from longhot_mjx.agents.htp.agent import DELEGATE
+from longhot_mjx.agents.htp.autoencoder import Autoencoder, AutoencoderConfig
 from longhot_mjx.agents.htp.closeness import NUM_OUTPUTS, ClosenessConfig, closeness_label, predict
+from longhot_mjx.agents.htp.exploration import ExplorationConfig, predict_exploration
 from longhot_mjx.agents.networks import ActorCritic
 from longhot_mjx.env.multion import (
     RECORD_NAMES,
@@ -56,6 +60,8 @@ class MultiONStepSpec:
       closeness: the F_O network's config, or None for the oracle closeness.
       oracle_sampling, label_range: the oracle's label definition.
       nav: the object-nav network, or None; greedy_nav: its most likely action instead of a sample.
+      exploration: HTP-CNN's F_E network config, or None; autoencoder: HTP-GCN's F_A config, or None (as
+        `evaluation.htp_step.StepSpec`'s).
     """
 
     env: MultiONConfig
@@ -64,6 +70,8 @@ class MultiONStepSpec:
     label_range: float = 5.0
     nav: ActorCritic | None = None
     greedy_nav: bool = False
+    exploration: ExplorationConfig | None = None
+    autoencoder: AutoencoderConfig | None = None
 
     @property
     def camera(self) -> CameraConfig:
@@ -99,7 +107,13 @@ def _observe(spec: MultiONStepSpec, pool: MultiONPool, params: dict[str, Any], s
     else:
         closeness = predict(params["closeness"], rgb, depth, spec.closeness)
     detections = jax.vmap(lambda r, d: colour_detections(r, d, spec.camera))(rgb, depth)
-    return rgb, depth, {"closeness": closeness.astype(jnp.float32), "detections": detections}
+    extra = {"closeness": closeness.astype(jnp.float32), "detections": detections}
+    if spec.exploration is not None:
+        extra["exploration"] = predict_exploration(params["exploration"], rgb, depth, spec.exploration)
+    if spec.autoencoder is not None:
+        net = Autoencoder(spec.autoencoder)
+        extra["latent"] = net.apply(params["autoencoder"], rgb, method=Autoencoder.encode).astype(jnp.float32)
+    return rgb, depth, extra
 
 
 def _outputs(state: State, depth: jax.Array, extra: dict[str, jax.Array], executed: jax.Array):

@@ -384,6 +384,31 @@ for _suffix, _oracle, _colour, _what in (
             task="multion",
         )
     )
+for _variant, _name, _default_fe in (("cnn", "HTP-CNN", "exploration_cpu"), ("gcn", "HTP-GCN", "gcn_cpu")):
+    for _suffix, _oracle, _colour, _what in (
+        ("", False, False, f"m-ON {_name}: weighted frontier exploration by F_E, F_O and the PPO object-nav"),
+        (
+            "-oracle-closeness-colour-nav",
+            True,
+            True,
+            f"m-ON {_name} with F_O's ground-truth labels and colour object-nav (privileged)",
+        ),
+    ):
+        register_method(
+            Method(
+                f"htp-{_variant}{_suffix}-multion",
+                "htp",
+                _what,
+                agent_kind=None if _colour else "objectnav",
+                needs_closeness=not _oracle,
+                needs_exploration=True,
+                default_checkpoint=None if _colour else "objectnav",
+                default_closeness=None if _oracle else "closeness_cpu",
+                default_exploration=_default_fe,
+                build=_htp(f"htp-{_variant}{_suffix}-multion", _oracle, _colour, _variant),
+                task="multion",
+            )
+        )
 register_method(
     Method(
         "objectnav",

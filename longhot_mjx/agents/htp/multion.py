@@ -26,6 +26,7 @@ import numpy as np
 
 from longhot_mjx.agents.htp.agent import HTPAgent, HTPConfig, HTPDecision, HTPObservation, ObjectNav
 from longhot_mjx.agents.htp.controller import CONTAINER, GOAL
+from longhot_mjx.agents.htp.weighting import ExplorationScores
 from longhot_mjx.env.config import DROP, PICKUP
 
 #: F_O^th of HTP on m-ON (see the module docstring).
@@ -43,11 +44,17 @@ class MultiONHTPAgent:
     """One world's HTP on m-ON (see the module docstring).
 
     Args:
-      config: the `HTPConfig` (use `multion_htp_config`); object_nav: as `HTPAgent`'s.
+      config: the `HTPConfig` (use `multion_htp_config`); object_nav, exploration: as `HTPAgent`'s
+        (an exploration-score source makes it HTP-CNN or HTP-GCN on m-ON).
     """
 
-    def __init__(self, config: HTPConfig | None = None, object_nav: ObjectNav | None = None):
-        self.agent = HTPAgent(config or multion_htp_config(HTPConfig()), object_nav)
+    def __init__(
+        self,
+        config: HTPConfig | None = None,
+        object_nav: ObjectNav | None = None,
+        exploration: ExplorationScores | None = None,
+    ):
+        self.agent = HTPAgent(config or multion_htp_config(HTPConfig()), object_nav, exploration)
         self.num_targets = 0
 
     @property
