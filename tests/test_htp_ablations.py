@@ -266,7 +266,7 @@ def test_representatives_let_one_frontier_per_node_direction_compete(monkeypatch
 
 def test_htp_settings_reach_the_config_and_bad_ones_name_their_key(tmp_path, capsys):
     from longhot_mjx.cli import main
-    from longhot_mjx.commands.evaluate import split_htp_settings
+    from longhot_mjx.commands.settings import split_htp_settings
     from longhot_mjx.evaluation.htp_setup import htp_config_for
 
     env, htp = split_htp_settings(["max_steps=9", "htp.sweep_radius=null", " htp.graph.node_distance=3"])

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from longhot_mjx.commands.common import seed as _seed
 from longhot_mjx.commands.generate import _non_negative, _num_objects, _positive
-from longhot_mjx.commands.settings import with_settings
+from longhot_mjx.commands.settings import split_htp_settings, with_settings
 from longhot_mjx.scenes.levels import level_names
 from longhot_mjx.scenes.splits import SPLITS
 
@@ -226,19 +226,6 @@ def run(args: argparse.Namespace) -> int:
     for v in doc.get("videos", []):
         print(f"wrote {v['file']} ({v['frames']} frames)")
     return 0
-
-
-def split_htp_settings(settings: list[str]) -> tuple[list[str], list[str]]:
-    """``--set`` values split into the env config's and the HTP config's (``htp.KEY=VALUE``, returned
-    without ``htp.``)."""
-    env, htp = [], []
-    for text in settings:
-        key = str(text).partition("=")[0].strip()
-        if key.startswith("htp."):
-            htp.append(str(text).strip()[len("htp.") :])
-        else:
-            env.append(text)
-    return env, htp
 
 
 def _episodes(args: argparse.Namespace) -> tuple[list, dict]:

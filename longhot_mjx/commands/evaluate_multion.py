@@ -53,8 +53,7 @@ def refuse_multion_file(args: argparse.Namespace) -> None:
 
 def run_multion(args: argparse.Namespace, out: Path) -> int:
     """Evaluate MultiON method `args.method`; write `out` (metrics.json) and print the table."""
-    from longhot_mjx.commands.evaluate import split_htp_settings
-    from longhot_mjx.commands.settings import with_settings
+    from longhot_mjx.commands.settings import split_htp_settings, with_settings
     from longhot_mjx.env.multion import load_multion_config
     from longhot_mjx.evaluation.multion import evaluate_multion_episodes, format_multion_table
     from longhot_mjx.evaluation.registry import get_method, resolve_checkpoints, resolve_exploration

@@ -37,3 +37,16 @@ def with_settings(doc: dict, args: argparse.Namespace, episodes, checkpoint: str
 def command_line(args: argparse.Namespace) -> str:
     """The ``longhot ...`` command line that `args` came from (shell-quoted)."""
     return shlex.join(["longhot", *getattr(args, "_argv", [])])
+
+
+def split_htp_settings(settings: list[str]) -> tuple[list[str], list[str]]:
+    """``--set`` values split into the env config's and the HTP config's (``htp.KEY=VALUE``, returned
+    without ``htp.``)."""
+    env, htp = [], []
+    for text in settings:
+        key = str(text).partition("=")[0].strip()
+        if key.startswith("htp."):
+            htp.append(str(text).strip()[len("htp.") :])
+        else:
+            env.append(text)
+    return env, htp
