@@ -47,6 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     args._argv = argv  # the command line as given, for provenance in results
+    from longhot_mjx import provenance
+
+    provenance.commit()  # read now (it is cached): a run names the commit it started from, not a later one
     try:
         return int(args._run(args) or 0)
     except LongHotError as err:

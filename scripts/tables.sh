@@ -16,6 +16,7 @@ table() {  # table OUT TITLE INTRO LABEL=PATH...
 R=results/standard
 table results/standard_long_hot.md "Standard Long-HOT (default test episodes, K = 4)" results/intros/standard_long_hot.md \
   "Scripted (privileged)=$R/scripted/metrics.json" \
+  "Scripted (privileged) through OracleMap-Waypoints' bin decisions, planner and follower, first 100=$R/scripted_waypoints_0_100/metrics.json" \
   "HTP-NearestFrontier, oracle closeness, colour object-nav=$R/htp_nf_oracle_closeness_colour_nav/metrics.json" \
   "HTP-NearestFrontier, F_O (CPU, 25 min), colour object-nav=$R/htp_nf_learned_closeness_colour_nav/metrics.json" \
   "HTP-NearestFrontier, F_O (CPU, 25 min), PPO object-nav (first run) (paper 52)=$R/htp_nf/metrics.json" \

@@ -68,3 +68,39 @@ def test_registry_checks_flags_and_resolves_shipped_checkpoints(tmp_path):
         registry.get_method("nope")
     with pytest.raises(ValueError, match="registered already"):
         registry.register_method(registry.Method("nomap", "flat", "again"))
+
+
+def test_a_command_reads_its_commit_when_it_starts(tmp_path, monkeypatch):
+    # The commit a result names is read when the command starts (then cached): one read at the end of a
+    # long run would name whatever was committed meanwhile.
+    from longhot_mjx import cli, provenance
+
+    seen = []
+    monkeypatch.setattr(provenance, "commit", lambda: seen.append("commit") or "abc")
+
+    def run(args):
+        seen.append("run")
+        return 0
+
+    parser = build_parser
+    monkeypatch.setattr(cli, "build_parser", lambda: _with_run(parser(), run))
+    assert (
+        cli.main(
+            ["evaluate", "--method", "scripted", "--split", "test", "--episodes", "1", "--out", str(tmp_path)]
+        )
+        == 0
+    )
+    assert seen == ["commit", "run"]
+
+
+def _with_run(parser, run):
+    """`parser` whose parsed arguments run `run` instead of their sub-command."""
+    parse = parser.parse_args
+
+    def parse_args(argv):
+        args = parse(argv)
+        args._run = run
+        return args
+
+    parser.parse_args = parse_args
+    return parser
