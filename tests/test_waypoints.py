@@ -267,8 +267,10 @@ def test_train_config_loads():
     env = load_task_config(cfg)
     assert cfg.agent == "oraclemap_waypoints" and isinstance(env, WaypointsConfig)
     assert (env.render, env.oracle_map, env.decision_steps, env.bin_range) == (False, "occ_obj", 8, 5.0)
-    assert (cfg.lr, cfg.clip_eps, cfg.update_epochs, cfg.num_steps, cfg.gamma) == (2.5e-4, 0.2, 2, 128, 0.99)
+    assert (cfg.lr, cfg.clip_eps, cfg.update_epochs, cfg.num_steps, cfg.gamma) == (2.5e-4, 0.2, 2, 64, 0.99)
     assert cfg.total_env_steps * env.decision_steps == 40_000_000
+    # 152 updates of 512 worlds x 64 decisions in 32-world minibatches; the Occ+Obj recipe's 32-cell map.
+    assert (cfg.num_envs, cfg.num_minibatches, cfg.num_updates, env.map_size) == (512, 16, 152, 32)
     with pytest.raises(ConfigError, match="oracle_map='occ_obj'"):
         load_task_config(load_train_config(CONFIGS / "oraclemap_waypoints.yaml", ["env_overrides=[]"]))
 

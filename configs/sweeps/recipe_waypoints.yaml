@@ -4,7 +4,11 @@
 base: configs/train/oraclemap_waypoints.yaml
 common: [total_env_steps=5000000]
 variants:
+  # The first GPU run's settings (the train config has since moved to 512 worlds x 64 decisions and a
+  # 32-cell map): 2,048 worlds x 128 decisions, the 64-cell map of the env_overrides below.
   const_mb64_fpd05:
+    - num_envs=2048
+    - num_steps=128
     - anneal_lr=false
     - anneal_clip=false
     - num_minibatches=64

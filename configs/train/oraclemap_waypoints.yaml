@@ -18,6 +18,9 @@ env_overrides:
   - arrive_distance=0.4
   - field_cells=80
   - field_iterations=160
+  # The shipped OracleMap (Occ+Obj)'s map (its architecture, as the paper's Waypoints has): 32 cells over
+  # the same 10 m. (The first three GPU runs read the 64-cell default: results/training/README.md.)
+  - map_size=32
   # r_fpd = -0.05 for a PICKUP or DROP that changes nothing (docs/task.md §5.2).
   - reward.fpd=-0.05
 # Training episodes: sample_episodes(split, level, num_episodes, K, episode_seed).
@@ -26,18 +29,20 @@ level: default
 num_episodes: 1000
 episode_seed: 0
 seed: 0
-# Worlds stepped together (sized for one H100/H200; on a CPU pass e.g. num_envs=64) and rollout length in
-# decisions (128 decisions run up to 1,024 transport steps).
-num_envs: 2048
-num_steps: 128
+# Worlds stepped together (on a CPU pass e.g. num_envs=64) and rollout length in decisions (64 decisions
+# run up to 512 transport steps): 32,768 decisions an update, so the 5M-decision budget is 152 updates, as
+# the flat agents' 40M steps are (2,048 x 128 gave 19; its third GPU run used these; one H200 runs 44K
+# decisions/s at 512 worlds, results/bench.md).
+num_envs: 512
+num_steps: 64
 # PPO steps are decisions here: 5M decisions run at most 40M transport steps (the flat agents' budget);
 # the updates report the transport steps actually run as primitive_steps.
 total_env_steps: 5000000
 # MultiON's PPO hyper-parameters (docs/task.md §7), as the flat agents; gamma discounts per decision.
 update_epochs: 2
-# The recipe (results/training/README.md): 64 minibatches of 32 worlds, 128 Adam steps per 262K-step update
-# (4x MultiON's ratio of optimisation to data at this batch), constant learning rate and clip.
-num_minibatches: 64
+# The recipe (results/training/README.md): minibatches of 32 worlds (16 of them, 32 Adam steps per update),
+# constant learning rate and clip.
+num_minibatches: 16
 # As OracleMap (Occ+Obj): a 32-world minibatch's gradient in one slice.
 grad_microbatches: 1
 lr: 2.5e-4
