@@ -177,3 +177,42 @@ def test_projneuralmap_multion_config_and_inputs():
         load_task_config(
             load_train_config(CONFIGS / "projneuralmap_multion.yaml", ["env_overrides=[oracle_map=occ]"])
         )
+
+
+@pytest.mark.slow
+def test_tiny_projneuralmap_multion_run_learns_to_find(tmp_path):
+    # ProjNeuralMap on 3-ON learns the tiny task as NoMap does (its map in the carry, the target one-hot as
+    # its state input), and its checkpoint evaluates through `projneuralmap-multion`.
+    env = tiny_multion_env(
+        render=True,
+        resolution=16,
+        max_steps=24,
+        episodes=[tiny_multion_episode(targets=[[3.2, 1.0]], target_colors=[1])],
+    )
+    net = NetworkConfig(
+        hidden_size=32,
+        visual_features=32,
+        map_features=32,
+        cnn_padding="SAME",
+        neural_map_cells=18,
+        neural_map_crop=9,
+    )
+    cfg = TrainConfig(
+        agent="projneuralmap_multion",
+        network=net,
+        num_envs=16,
+        num_steps=32,
+        total_env_steps=16 * 32 * UPDATES,
+        lr=1e-3,
+        update_epochs=4,
+    )
+    trainer = make_train(cfg, env)
+    runner, hist = trainer.train(jax.random.PRNGKey(0))
+    untrained, final = hist[0]["episode_return"], mean_return(hist[-5:])
+    success = np.mean([h["success"] for h in hist[-5:]])
+    print(f"tiny ProjNeuralMap 3-ON run: untrained {untrained:.3f}, final {final:.3f}, success {success:.2f}")
+    assert final > untrained + 2.0 and success > 0.8, (untrained, final, success)
+    path = save_runner(tmp_path / "ck", runner, trainer.config, trainer.env.unwrapped.config)
+    pool, config = trainer.env.unwrapped.pool, trainer.env.unwrapped.config
+    records = evaluate_multion_pool("projneuralmap-multion", pool, config, checkpoint=str(path), seed=0)
+    assert len(records) == 1 and records[0]["success"] == 1.0
