@@ -305,6 +305,27 @@ for _suffix, _oracle, _colour, _what in (
             build=_htp(f"htp-nearest-frontier{_suffix}", _oracle, _colour),
         )
     )
+
+
+def _weighted_htp(
+    name: str, what: str, oracle: bool, colour: bool, variant: str, default_fe: str, task: str = "transport"
+) -> Method:
+    """An HTP method with weighted frontier exploration (HTP-CNN or HTP-GCN, `variant`) on `task`."""
+    return Method(
+        name,
+        "htp",
+        what,
+        agent_kind=None if colour else "objectnav",
+        needs_closeness=not oracle,
+        needs_exploration=True,
+        default_checkpoint=None if colour else "objectnav",
+        default_closeness=None if oracle else "closeness_cpu",
+        default_exploration=default_fe,
+        build=_htp(name, oracle, colour, variant),
+        task=task,
+    )
+
+
 # HTP with weighted frontier exploration: F_E as the CNN of the current view, or as the GCN's Q-values over
 # the graph of F_A latents (docs/task.md §7.5); each with the learned parts, or the oracle and colour ones.
 for _variant, _name, _fe, _default_fe in (
@@ -321,18 +342,7 @@ for _variant, _name, _fe, _default_fe in (
         ),
     ):
         register_method(
-            Method(
-                f"htp-{_variant}{_suffix}",
-                "htp",
-                _what,
-                agent_kind=None if _colour else "objectnav",
-                needs_closeness=not _oracle,
-                needs_exploration=True,
-                default_checkpoint=None if _colour else "objectnav",
-                default_closeness=None if _oracle else "closeness_cpu",
-                default_exploration=_default_fe,
-                build=_htp(f"htp-{_variant}{_suffix}", _oracle, _colour, _variant),
-            )
+            _weighted_htp(f"htp-{_variant}{_suffix}", _what, _oracle, _colour, _variant, _default_fe)
         )
 # MultiON m-ON (docs/task.md §9): the same families on the MultiON task (`evaluation.multion`).
 register_method(
@@ -395,18 +405,8 @@ for _variant, _name, _default_fe in (("cnn", "HTP-CNN", "exploration_cpu"), ("gc
         ),
     ):
         register_method(
-            Method(
-                f"htp-{_variant}{_suffix}-multion",
-                "htp",
-                _what,
-                agent_kind=None if _colour else "objectnav",
-                needs_closeness=not _oracle,
-                needs_exploration=True,
-                default_checkpoint=None if _colour else "objectnav",
-                default_closeness=None if _oracle else "closeness_cpu",
-                default_exploration=_default_fe,
-                build=_htp(f"htp-{_variant}{_suffix}-multion", _oracle, _colour, _variant),
-                task="multion",
+            _weighted_htp(
+                f"htp-{_variant}{_suffix}-multion", _what, _oracle, _colour, _variant, _default_fe, "multion"
             )
         )
 register_method(
