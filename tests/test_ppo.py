@@ -137,7 +137,8 @@ def test_train_configs_load(name):
     assert cfg.agent == name
     # MultiON's hyper-parameters (docs/task.md §7) but for the recipe (results/training/README.md): 64
     # minibatches of 32 worlds and a constant learning rate and clip, in every shipped agent's config.
-    assert (cfg.lr, cfg.clip_eps, cfg.update_epochs, cfg.num_steps) == (2.5e-4, 0.2, 2, 128)
+    wp = name == "oraclemap_waypoints"  # 512 worlds x 64 decisions in 16 minibatches (152 updates of 5M)
+    assert (cfg.lr, cfg.clip_eps, cfg.update_epochs, cfg.num_steps) == (2.5e-4, 0.2, 2, 64 if wp else 128)
     assert (cfg.gamma, cfg.gae_lambda, cfg.ent_coef, cfg.vf_coef, cfg.max_grad_norm) == (
         0.99,
         0.95,
@@ -147,7 +148,9 @@ def test_train_configs_load(name):
     )
     # Waypoints counts decisions of t_k = 8 transport steps: 5M of them are 40M env steps.
     steps = 5_000_000 if name == "oraclemap_waypoints" else 40_000_000
-    assert (cfg.num_envs, cfg.num_minibatches, cfg.total_env_steps) == (2048, 64, steps)
+    assert (cfg.num_envs, cfg.num_minibatches, cfg.total_env_steps) == ((512, 16) if wp else (2048, 64)) + (
+        steps,
+    )
     assert cfg.anneal_lr is False and cfg.anneal_clip is False
     env = load_task_config(cfg)
     assert env.collision == "analytic"
